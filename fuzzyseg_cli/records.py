@@ -1,0 +1,159 @@
+"""The plain-array records that flow between the pipeline's stages.
+
+Everything here is data only: numpy arrays in SI units (metres, radians, nanoseconds
+since the epoch), no I/O. Readers in :mod:`fuzzyseg_cli.io` build these records from
+log files; the simulator builds them from a world; writers turn them back into logs.
+
+Frames follow ROS REP 105: ``map``, ``odom``, ``base_link``. A pose is ``(x, y, yaw)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .io.linemap import LineMap
+
+
+@dataclass
+class PoseTrack:
+    """A time series of planar poses: ``frame_id`` -> ``child_frame_id``.
+
+    ``stamps_ns`` int64 (N,), ``poses`` float64 (N, 3) as (x [m], y [m], yaw [rad]).
+    Optional ``velocities`` float64 (N, 2): forward speed [m/s] and yaw rate [rad/s].
+    """
+
+    stamps_ns: np.ndarray
+    poses: np.ndarray
+    frame_id: str = "odom"
+    child_frame_id: str = "base_link"
+    velocities: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return len(self.stamps_ns)
+
+
+@dataclass
+class LaserScans:
+    """All scans of one planar laser.
+
+    ``ranges`` float32 (N, B) in metres, NaN or inf where there is no return.
+    Beam ``i`` points at ``angle_min + i * angle_increment`` in the laser frame.
+    ``mount`` is the laser pose (x, y, yaw) in ``base_link``.
+    """
+
+    stamps_ns: np.ndarray
+    ranges: np.ndarray
+    angle_min: float
+    angle_increment: float
+    range_min: float
+    range_max: float
+    mount: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    frame_id: str = "laser"
+
+    def __len__(self) -> int:
+        return len(self.stamps_ns)
+
+    @property
+    def angles(self) -> np.ndarray:
+        """Beam angles in the laser frame [rad], shape (B,)."""
+        return self.angle_min + self.angle_increment * np.arange(self.ranges.shape[1])
+
+
+@dataclass
+class SonarReadings:
+    """Every reading of a ring of sonar transducers, one row per reading.
+
+    ``sensor`` int (M,) indexes ``mounts`` (n, 3): each transducer's pose (x, y, yaw) in
+    ``base_link``. ``ranges`` float64 (M,) in metres; a reading at or beyond
+    ``max_range`` is "no echo". ``field_of_view`` is the full cone angle [rad].
+    """
+
+    stamps_ns: np.ndarray
+    sensor: np.ndarray
+    ranges: np.ndarray
+    mounts: np.ndarray
+    field_of_view: float
+    min_range: float
+    max_range: float
+
+    def __len__(self) -> int:
+        return len(self.stamps_ns)
+
+
+@dataclass
+class Log:
+    """A robot log: what ``fuzzyseg simulate`` records and ``io.read_log`` returns.
+
+    ``odom`` is wheel odometry (``odom`` -> ``base_link``); ``ground_truth`` is the true or
+    reference trajectory (``map`` -> ``base_link``) when the log has one. ``metadata`` maps
+    MCAP metadata record names to their string dictionaries.
+    """
+
+    odom: PoseTrack
+    scans: LaserScans | None = None
+    sonar: SonarReadings | None = None
+    ground_truth: PoseTrack | None = None
+    line_map: LineMap | None = None
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+
+    @property
+    def start_ns(self) -> int:
+        """Earliest stamp of any reading in the log [ns]."""
+        firsts = [t.stamps_ns[0] for t in (self.odom, self.scans, self.sonar) if t is not None and len(t)]
+        return int(min(firsts)) if firsts else 0
+
+    @property
+    def end_ns(self) -> int:
+        """Latest stamp of any reading in the log [ns]."""
+        lasts = [t.stamps_ns[-1] for t in (self.odom, self.scans, self.sonar) if t is not None and len(t)]
+        return int(max(lasts)) if lasts else 0
+
+
+@dataclass
+class Estimates:
+    """Localization output, one row per cycle (CONTRACT "Localization results").
+
+    ``poses`` (N, 3) in ``map``; ``reliability`` (N,) in [0, 1]; ``converged`` bool (N,);
+    ``box_x``, ``box_y`` (N, 2) [m] and ``box_theta`` (N, 2) [rad] are the uncertainty box
+    (a heading interval may wrap across ±π; ``hi - lo = 2π`` means any heading).
+    """
+
+    stamps_ns: np.ndarray
+    poses: np.ndarray
+    reliability: np.ndarray
+    converged: np.ndarray
+    box_x: np.ndarray
+    box_y: np.ndarray
+    box_theta: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.stamps_ns)
+
+
+@dataclass
+class BeliefSnapshot:
+    """The possibility heights of the grid at one time, for ``/belief``.
+
+    ``heights`` float32 (rows, cols) in [0, 1], row 0 at ``origin`` y, column 0 at
+    ``origin`` x; ``resolution`` [m/cell]; ``origin`` (x, y) of the corner of cell (0, 0)
+    in ``map``.
+    """
+
+    stamp_ns: int
+    heights: np.ndarray
+    resolution: float
+    origin: tuple[float, float]
+
+
+@dataclass
+class LocalizationRun:
+    """What ``fuzzyseg localize`` writes and ``fuzzyseg report`` reads."""
+
+    name: str
+    estimates: Estimates
+    ground_truth: PoseTrack | None
+    line_map: LineMap | None
+    beliefs: list[BeliefSnapshot] = field(default_factory=list)
+    run_info: dict[str, str] = field(default_factory=dict)
