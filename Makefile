@@ -16,11 +16,17 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
+DEMO := logs/demo
 demo: $(STAMP)
-	$(BIN)/python -m fuzzyseg_cli.demo logs/demo
+	$(BIN)/fuzzyseg simulate --world office --duration 180 --seed 0 --out $(DEMO)/office-seed0.mcap
+	$(BIN)/fuzzyseg info $(DEMO)/office-seed0.mcap
+	$(BIN)/fuzzyseg map $(DEMO)/office-seed0.mcap --out $(DEMO)/office-seed0.map.json --plot $(DEMO)/office-seed0.map.png
+	$(BIN)/fuzzyseg localize $(DEMO)/office-seed0.mcap --out $(DEMO)/office-seed0.localized.mcap
+	$(BIN)/fuzzyseg report $(DEMO)/office-seed0.localized.mcap --out $(DEMO)/report
+	@echo "demo done: open $(DEMO)/report/report.md"
 
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -p no:cacheprovider
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks.run

@@ -6,8 +6,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numba import njit
+from scipy import stats
+
+from .. import fuzzy, geometry
 
 LASER = 0
 SONAR = 1
@@ -59,3 +64,202 @@ class FuzzySegments:
 
 
 _FIELDS = ("rho", "theta", "t_rho", "t_theta", "start", "end", "k", "source", "oldest_ns")
+
+
+def fit_line(points: np.ndarray) -> tuple[float, float, float]:
+    """Eigenvector (orthogonal least-squares) line fit to points (k, 2), k ≥ 2.
+
+    Returns ``(ρ, θ, λ_min)``: the line through the centroid along the principal
+    eigenvector of the scatter matrix, with ρ ≥ 0, and the smaller eigenvalue (the sum of
+    squared orthogonal residuals) [m²].
+    """
+    pts = np.asarray(points, dtype=float)
+    centroid = pts.mean(axis=0)
+    q = pts - centroid
+    sxx, syy, sxy = float(q[:, 0] @ q[:, 0]), float(q[:, 1] @ q[:, 1]), float(q[:, 0] @ q[:, 1])
+    # normal direction = eigenvector of the smaller eigenvalue of [[sxx, sxy], [sxy, syy]]
+    theta = 0.5 * np.arctan2(-2.0 * sxy, syy - sxx)
+    nx, ny = np.cos(theta), np.sin(theta)
+    lam_min = max(nx * nx * sxx + 2 * nx * ny * sxy + ny * ny * syy, 0.0)
+    rho = centroid[0] * nx + centroid[1] * ny
+    if rho < 0:
+        rho, theta = -rho, theta + np.pi
+    theta = (theta + np.pi) % (2 * np.pi) - np.pi
+    return float(rho), float(theta), float(lam_min)
+
+
+def iterative_end_point_fit(points: np.ndarray, delta_max: float,
+                            n_min: int) -> list[tuple[int, int]]:
+    """Split an ordered run of points (N, 2) into collinear groups (SPEC §3.1 step 2).
+
+    Join the first and last point; if the point farthest from that chord is more than
+    ``delta_max`` [m] away, split there and recurse. Returns ``[(i0, i1), ...]``, the
+    inclusive index ranges of the groups with at least ``n_min`` points, in order.
+    """
+    pts = np.asarray(points, dtype=float)
+    out: list[tuple[int, int]] = []
+    stack = [(0, len(pts) - 1)]
+    while stack:
+        i0, i1 = stack.pop()
+        if i1 - i0 + 1 < max(n_min, 2):
+            continue
+        p, q = pts[i0], pts[i1]
+        d = q - p
+        norm = np.hypot(d[0], d[1])
+        seg = pts[i0:i1 + 1] - p
+        if norm < 1e-12:
+            dist = np.hypot(seg[:, 0], seg[:, 1])
+        else:
+            dist = np.abs(seg[:, 0] * d[1] - seg[:, 1] * d[0]) / norm
+        j = int(np.argmax(dist))
+        if dist[j] > delta_max and 0 < j < i1 - i0:
+            stack.append((i0 + j, i1))  # pushed first, so the left part is handled first
+            stack.append((i0, i0 + j))
+        else:
+            out.append((i0, i1))
+    return out
+
+
+# --------------------------------------------------------------------------------------
+# Fuzzy segments from points (SPEC §2)
+
+_T_DOF_MAX = 4096
+# Student-t quantiles for the 0.68 (core) and 0.95 (support) intervals, index = dof;
+# a table because scipy's ppf costs ~0.1 ms a call and the laser needs thousands a second
+_T_CORE = np.concatenate([[np.inf], stats.t.ppf(0.84, np.arange(1, _T_DOF_MAX + 1))])
+_T_SUPPORT = np.concatenate([[np.inf], stats.t.ppf(0.975, np.arange(1, _T_DOF_MAX + 1))])
+_Z_CORE, _Z_SUPPORT = float(stats.norm.ppf(0.84)), float(stats.norm.ppf(0.975))
+
+
+@njit(cache=True)
+def fit_group(xs: np.ndarray, ys: np.ndarray, i0: int, i1: int) -> tuple:
+    """Eigenvector line fit of the points ``i0..i1`` (inclusive) of ``xs``, ``ys`` [m].
+
+    Returns ``(ρ, θ, s, x0, y0, x1, y1)``: the line (ρ ≥ 0), the standard error ``s`` [m]
+    of its offset ρ (eq. 5) and the endpoints, the projections of the two extreme points
+    on the line. ``s`` is the regression standard error of the offset measured at the
+    origin: ``σ·sqrt(1/k + t_c²/S_tt)`` with ``σ = sqrt(λ_min/(k − 2))``, ``t_c`` the
+    position of the centroid along the line from the foot of the normal and ``S_tt = λ_max``
+    the spread of the points along the line. It is SPEC's ``σ/sqrt(k)`` when the centroid
+    lies at the foot of the normal, and adds what the orientation error does to ρ when
+    the points lie off to one side (a wall seen obliquely), which ``σ/sqrt(k)`` misses.
+    """
+    k = i1 - i0 + 1
+    cx = 0.0
+    cy = 0.0
+    for i in range(i0, i1 + 1):
+        cx += xs[i]
+        cy += ys[i]
+    cx /= k
+    cy /= k
+    sxx = 0.0
+    syy = 0.0
+    sxy = 0.0
+    for i in range(i0, i1 + 1):
+        dx = xs[i] - cx
+        dy = ys[i] - cy
+        sxx += dx * dx
+        syy += dy * dy
+        sxy += dx * dy
+    theta = 0.5 * np.arctan2(-2.0 * sxy, syy - sxx)  # normal = minor eigenvector
+    nx = np.cos(theta)
+    ny = np.sin(theta)
+    lam_min = max(nx * nx * sxx + 2.0 * nx * ny * sxy + ny * ny * syy, 0.0)
+    lam_max = max(sxx + syy - lam_min, 1e-12)
+    rho = cx * nx + cy * ny
+    if rho < 0.0:
+        rho = -rho
+        theta += np.pi
+        nx = -nx
+        ny = -ny
+    theta = (theta + np.pi) % (2.0 * np.pi) - np.pi
+    # direction along the line and the extreme projections
+    ux = -ny
+    uy = nx
+    tmin = np.inf
+    tmax = -np.inf
+    for i in range(i0, i1 + 1):
+        t = xs[i] * ux + ys[i] * uy
+        tmin = min(tmin, t)
+        tmax = max(tmax, t)
+    t_c = cx * ux + cy * uy
+    sigma = np.sqrt(lam_min / max(k - 2, 1))
+    s = sigma * np.sqrt(1.0 / k + t_c * t_c / lam_max)
+    return (rho, theta, s, rho * nx + tmin * ux, rho * ny + tmin * uy,
+            rho * nx + tmax * ux, rho * ny + tmax * uy)
+
+
+def t1_trapezoids(s: np.ndarray, k: np.ndarray, rho_floor: float = 0.0) -> np.ndarray:
+    """``t1`` (eq. 5) for standard errors ``s`` (n,) [m] of segments of ``k`` points, (n, 4).
+
+    Core and support are the Student-t 0.68 and 0.95 intervals with ``k − 1`` degrees of
+    freedom. ``rho_floor`` [m] is the std of a systematic sensor error that no scatter
+    shows; when positive its normal 0.68 / 0.95 trapezoid is added (⊕).
+    """
+    s = np.asarray(s, dtype=float)
+    dof = np.clip(np.asarray(k, dtype=np.int64) - 1, 1, _T_DOF_MAX)
+    v1 = _T_CORE[dof] * s
+    v0 = _T_SUPPORT[dof] * s
+    if rho_floor > 0.0:
+        v1 = v1 + _Z_CORE * rho_floor
+        v0 = v0 + _Z_SUPPORT * rho_floor
+    return fuzzy.centred(v1, v0)
+
+
+def build_segments(rho: np.ndarray, theta: np.ndarray, t_rho: np.ndarray, start: np.ndarray,
+                   end: np.ndarray, k: np.ndarray, source: int | np.ndarray,
+                   oldest_ns: int | np.ndarray) -> FuzzySegments:
+    """Assemble :class:`FuzzySegments` from the fitted lines and their complete ``tρ``.
+
+    ``tθ = (−θ0, −θ1, θ1, θ0)`` with ``θ0 = atan(2ρ0/l)``, ``θ1 = atan(2ρ1/l)`` (eq. 4).
+    """
+    rho = np.asarray(rho, dtype=float)
+    n = len(rho)
+    t_rho = np.asarray(t_rho, dtype=float).reshape(n, 4)
+    start = np.asarray(start, dtype=float).reshape(n, 2)
+    end = np.asarray(end, dtype=float).reshape(n, 2)
+    length = np.maximum(np.hypot(*(end - start).T), 1e-9)
+    t_theta = fuzzy.centred(np.arctan(2.0 * t_rho[:, 2] / length),
+                            np.arctan(2.0 * t_rho[:, 3] / length))
+    return FuzzySegments(rho, np.asarray(theta, dtype=float), t_rho, t_theta.reshape(n, 4),
+                         start, end, np.asarray(k, dtype=np.int64).reshape(n),
+                         np.broadcast_to(np.asarray(source, dtype=np.int8), (n,)).copy(),
+                         np.broadcast_to(np.asarray(oldest_ns, dtype=np.int64), (n,)).copy())
+
+
+def fuzzy_segment_from_points(points: np.ndarray, t_extra: np.ndarray | None, config: Any,
+                              source: int, oldest_ns: int) -> FuzzySegments:
+    """One fuzzy segment fitted to ``points`` (k, 2) [m], k ≥ 3, in their frame.
+
+    Eigenvector fit; endpoints = projections of the extreme points; ``tρ = t1 ⊕ t_extra``
+    where ``t1`` comes from the scatter (eq. 5, plus ``config.rho_floor`` [m] if positive)
+    and ``t_extra`` (4,) is the sum of the other sources (``t2 ⊕ t3``) or ``None``;
+    ``tθ`` from eq. 4. ``config`` is a :class:`LaserSegmentConfig` or
+    :class:`SonarSegmentConfig`; ``source`` is ``LASER`` or ``SONAR``.
+    """
+    pts = np.ascontiguousarray(points, dtype=float).reshape(-1, 2)
+    if len(pts) < 3:
+        raise ValueError("a fuzzy segment needs at least 3 points")
+    rho, theta, s, x0, y0, x1, y1 = fit_group(pts[:, 0].copy(), pts[:, 1].copy(), 0,
+                                              len(pts) - 1)
+    t_rho = t1_trapezoids(np.array([s]), np.array([len(pts)]),
+                          float(getattr(config, "rho_floor", 0.0)))
+    if t_extra is not None:
+        t_rho = fuzzy.tsum(t_rho, np.asarray(t_extra, dtype=float).reshape(1, 4))
+    return build_segments(np.array([rho]), np.array([theta]), t_rho, np.array([[x0, y0]]),
+                          np.array([[x1, y1]]), np.array([len(pts)]), source, oldest_ns)
+
+
+def transform_segments(segs: FuzzySegments, pose: np.ndarray) -> FuzzySegments:
+    """Segments given in frame ``pose`` (x, y, yaw) expressed in its parent frame.
+
+    Lines and endpoints move rigidly (ρ stays ≥ 0); the trapezoids are unchanged.
+    """
+    if len(segs) == 0:
+        return FuzzySegments.empty()
+    pose = np.asarray(pose, dtype=float)
+    rho, theta = geometry.transform_lines(pose, segs.rho, segs.theta)
+    return FuzzySegments(rho, theta, segs.t_rho.copy(), segs.t_theta.copy(),
+                         geometry.transform_points(pose, segs.start),
+                         geometry.transform_points(pose, segs.end), segs.k.copy(),
+                         segs.source.copy(), segs.oldest_ns.copy())

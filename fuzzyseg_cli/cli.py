@@ -1,0 +1,512 @@
+"""The ``fuzzyseg`` command line: parse, call the library, report what was written.
+
+Every command prints the files it wrote. Errors a user can cause come out as one line
+on stderr (``fuzzyseg: error: ...``) with exit status 1; usage errors exit with 2.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import click
+
+from . import __version__
+from .config import Config, load_config
+from .errors import FuzzysegError
+
+LOGS = Path("logs")
+SENSORS = ("laser", "sonar")
+
+
+# --- helpers shared by the commands -----------------------------------------------------
+
+def _config(config_path: str | None, sets: tuple[str, ...]) -> Config:
+    return load_config(config_path, sets)
+
+
+def _sensors(text: str) -> tuple[str, ...]:
+    names = tuple(s.strip() for s in text.split(",") if s.strip())
+    bad = [s for s in names if s not in SENSORS]
+    if bad or not names:
+        raise FuzzysegError(f"--sensors {text!r}: choose from {','.join(SENSORS)}")
+    return names
+
+
+def _stem(path: str | Path) -> str:
+    """File name without ``.mcap``, ``.localized``, ``.log.gz`` endings; a bag folder's name."""
+    name = Path(path).name
+    for suffix in (".gz", ".log", ".mcap", ".localized", ".segments", ".db3"):
+        if name.endswith(suffix):
+            name = name[: -len(suffix)]
+    return name or "log"
+
+
+class Progress:
+    """A one-line progress bar on stderr; silent when stderr is not a terminal or --quiet."""
+
+    def __init__(self, label: str, quiet: bool) -> None:
+        self.label = label
+        self.enabled = not quiet and sys.stderr.isatty()
+        self.start = time.monotonic()
+        self.last = 0.0
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if now - self.last < 0.1 and done < total:
+            return
+        self.last = now
+        frac = done / total if total else 1.0
+        bar = "#" * int(30 * frac)
+        rate = done / max(now - self.start, 1e-9)
+        sys.stderr.write(f"\r{self.label} [{bar:<30}] {done}/{total} ({rate:.0f}/s)")
+        if done >= total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled and self.last:
+            sys.stderr.write("\r\033[K")
+            sys.stderr.flush()
+
+
+def _say(quiet: bool, text: str) -> None:
+    if not quiet:
+        click.echo(text)
+
+
+def common(f: Callable) -> Callable:
+    """--config, --set and --quiet, shared by every command that computes."""
+    f = click.option("--quiet", "-q", is_flag=True, help="Print nothing but errors.")(f)
+    f = click.option("--set", "sets", multiple=True, metavar="SECTION.NAME=VALUE",
+                     help="Override one parameter (repeatable), e.g. --set grid.cell_size=0.05.")(f)
+    f = click.option("--config", "config_path", type=str, default=None, metavar="FILE.toml",
+                     help="Parameters from a TOML file (sections as in `fuzzyseg params`).")(f)
+    return f
+
+
+# --- the commands -----------------------------------------------------------------------
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
+@click.version_option(__version__, prog_name="fuzzyseg")
+def cli() -> None:
+    """Mobile robot localization with fuzzy segments (Herrero-Pérez et al., 2013).
+
+    \b
+    The first three commands a user types:
+      fuzzyseg simulate                          # office world, 180 s -> logs/office-seed0.mcap
+      fuzzyseg localize logs/office-seed0.mcap   # -> logs/office-seed0.localized.mcap
+      fuzzyseg report                            # every logs/*.localized.mcap -> logs/report/
+    """
+
+
+@cli.command()
+@click.option("--world", default="office", show_default=True,
+              help="A shipped world (office, corridor, lab) or a line-map JSON file.")
+@click.option("--duration", type=float, default=None, help="Log length [s] (default 180).")
+@click.option("--seed", type=int, default=None, help="Random seed (default 0): same seed, same log.")
+@click.option("--route", type=str, default=None, metavar="FILE",
+              help="Waypoints to drive (JSON {\"waypoints\": [[x, y], ...]} or CSV x,y).")
+@click.option("--out", "-o", type=str, default=None, help="Output MCAP [logs/<world>-seed<seed>.mcap].")
+@common
+def simulate(world: str, duration: float | None, seed: int | None, route: str | None,
+             out: str | None, config_path: str | None, sets: tuple[str, ...], quiet: bool) -> None:
+    """Record a simulated robot driving through a world, to an MCAP log.
+
+    The robot is a skid-steer base with poor odometry, a 180° laser and a ring of 17
+    sonars. The log holds /scan, /sonar, /odom, /ground_truth, /tf_static and the map.
+
+    \b
+    Examples:
+      fuzzyseg simulate
+      fuzzyseg simulate --world corridor --duration 300 --seed 2
+      fuzzyseg simulate --world my_floor.json --route tour.json --out logs/floor.mcap
+    """
+    from .io.log import write_log
+    from .sim.route import load_route
+    from .sim.simulate import simulate as run_simulation
+    from .sim.worlds import load_world
+
+    cfg = _config(config_path, sets)
+    sim = cfg.sim
+    if duration is not None:
+        if duration <= 0:
+            raise FuzzysegError("--duration must be positive")
+        sim = dataclasses.replace(sim, duration=duration)
+    if seed is not None:
+        sim = dataclasses.replace(sim, seed=seed)
+    line_map = load_world(world)
+    waypoints = load_route(route) if route else None
+    name = Path(world).stem if world.endswith(".json") else world
+    target = Path(out) if out else LOGS / f"{name}-seed{sim.seed}.mcap"
+    progress = Progress("simulate", quiet)
+    t0 = time.perf_counter()
+    log = run_simulation(line_map, sim, route=waypoints, progress=progress)
+    progress.close()
+    write_log(target, log)
+    dt = time.perf_counter() - t0
+    _say(quiet, f"wrote {target} ({sim.duration:.0f} s simulated in {dt:.1f} s, "
+                f"{sim.duration / dt:.0f}x real time)")
+
+
+@cli.command()
+@click.argument("log_path", metavar="LOG")
+@click.option("--out", "-o", type=str, default=None, help="Output MCAP [logs/<stem>.segments.mcap].")
+@click.option("--sensors", default="laser,sonar", show_default=True, help="Sensors to use.")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+@common
+def segments(log_path: str, out: str | None, sensors: str, as_json: bool,
+             config_path: str | None, sets: tuple[str, ...], quiet: bool) -> None:
+    """Extract fuzzy segments from laser scans and sonar readings.
+
+    Writes /fuzzy_segments/laser and /fuzzy_segments/sonar (FuzzySegmentArray, base_link)
+    and /fuzzy_segments/markers for Foxglove.
+
+    \b
+    Examples:
+      fuzzyseg segments logs/office-seed0.mcap
+      fuzzyseg segments logs/office-seed0.mcap --sensors laser --out /tmp/seg.mcap
+    """
+    cfg = _config(config_path, sets)
+    use = _sensors(sensors)
+    import numpy as np
+
+    from .io.log import read_log, write_segments
+    from .segments import segments_from_log
+
+    log = read_log(log_path)
+    target = Path(out) if out else LOGS / f"{_stem(log_path)}.segments.mcap"
+    progress = Progress("segments", quiet or as_json)
+    t0 = time.process_time()
+    stamps, laser, sonar = segments_from_log(log, cfg, use, progress=progress)
+    cpu = time.process_time() - t0
+    progress.close()
+    write_segments(target, stamps, laser, sonar, metadata={"fuzzyseg.segments": {
+        "source": str(log_path), "sensors": ",".join(use), **cfg.flat()}})
+
+    def stats(sets_: list) -> dict:
+        n = np.array([len(s) for s in sets_]) if sets_ else np.zeros(1)
+        lengths = np.concatenate([s.lengths for s in sets_]) if sets_ else np.zeros(0)
+        return {"segments": int(n.sum()), "per_extraction_mean": float(n.mean()),
+                "mean_length_m": float(lengths.mean()) if len(lengths) else 0.0}
+
+    summary = {"output": str(target), "extractions": int(len(stamps)),
+               "laser": stats(laser) if "laser" in use else None,
+               "sonar": stats(sonar) if "sonar" in use else None,
+               "cpu_s": round(cpu, 3),
+               "extractions_per_s": round(len(stamps) / cpu, 1) if cpu > 0 else None}
+    if as_json:
+        click.echo(json.dumps(summary, indent=1))
+        return
+    _say(quiet, f"wrote {target}: {len(stamps)} extractions in {cpu:.2f} s CPU")
+    for name in use:
+        s = summary[name]
+        _say(quiet, f"  {name}: {s['segments']} segments, {s['per_extraction_mean']:.1f} per "
+                    f"extraction, mean length {s['mean_length_m']:.2f} m")
+
+
+@cli.command(name="map")
+@click.argument("log_path", metavar="LOG", required=False)
+@click.option("--poses", default="ground_truth", show_default=True,
+              help="Where to place segments: ground_truth, odometry or estimate:RES.mcap.")
+@click.option("--from-grid", "from_grid", type=str, default=None, metavar="MAP.yaml",
+              help="Instead of a log: convert a ROS map_server map (YAML + PGM/PNG) to lines.")
+@click.option("--sensors", default="laser,sonar", show_default=True, help="Sensors to use.")
+@click.option("--out", "-o", type=str, default=None, help="Output line map [logs/<stem>.map.json].")
+@click.option("--plot", type=str, default=None, metavar="MAP.png", help="Also draw the map.")
+@common
+def map_cmd(log_path: str | None, poses: str, from_grid: str | None, sensors: str,
+            out: str | None, plot: str | None, config_path: str | None, sets: tuple[str, ...],
+            quiet: bool) -> None:
+    """Fuse a log's fuzzy segments into a fuzzy segment map (a line map with fuzzy fields).
+
+    This is how an a-priori map for `fuzzyseg localize --map` is built from a mapping run.
+
+    \b
+    Examples:
+      fuzzyseg map logs/office-seed0.mcap --plot logs/office-map.png
+      fuzzyseg map logs/run.mcap --poses estimate:logs/run.localized.mcap
+      fuzzyseg map --from-grid maps/floor.yaml --out floor.json
+    """
+    from .io.linemap import save_line_map
+
+    cfg = _config(config_path, sets)
+    reference = None
+    if from_grid:
+        from .io.rosmap import load_ros_map
+        if log_path:
+            raise FuzzysegError("give either LOG or --from-grid, not both")
+        line_map = load_ros_map(from_grid)
+        target = Path(out) if out else LOGS / f"{Path(from_grid).stem}.map.json"
+    else:
+        if not log_path:
+            raise FuzzysegError("missing LOG (or --from-grid MAP.yaml); see fuzzyseg map --help")
+        from .fusion import build_global_map
+        from .io.log import read_log, read_results
+
+        log = read_log(log_path)
+        reference = log.line_map
+        if poses == "ground_truth":
+            if log.ground_truth is None:
+                raise FuzzysegError(f"{log_path}: no /ground_truth; use --poses odometry "
+                                    "or --poses estimate:RES.mcap")
+            track = log.ground_truth
+        elif poses == "odometry":
+            track = log.odom
+        elif poses.startswith("estimate:"):
+            from .records import PoseTrack
+            run = read_results(poses.split(":", 1)[1])
+            est = run.estimates
+            track = PoseTrack(est.stamps_ns, est.poses, frame_id="map")
+        else:
+            raise FuzzysegError(f"--poses {poses!r}: use ground_truth, odometry or "
+                                "estimate:RES.mcap")
+        progress = Progress("map", quiet)
+        line_map = build_global_map(log, track, cfg, _sensors(sensors), progress=progress)
+        progress.close()
+        target = Path(out) if out else LOGS / f"{_stem(log_path)}.map.json"
+    save_line_map(line_map, target)
+    _say(quiet, f"wrote {target} ({len(line_map)} segments, {line_map.lengths.sum():.1f} m)")
+    if plot:
+        from .report.mapplot import plot_segment_map
+        plot_segment_map(line_map, plot, reference=reference, title=target.stem)
+        _say(quiet, f"wrote {plot}")
+
+
+@cli.command()
+@click.argument("log_path", metavar="LOG")
+@click.option("--map", "map_path", type=str, default=None,
+              help="Line map JSON or ROS map YAML [the log's map.json attachment].")
+@click.option("--sensors", default="laser,sonar", show_default=True, help="Sensors to use.")
+@click.option("--out", "-o", type=str, default=None,
+              help="Output MCAP [logs/<stem>.localized.mcap].")
+@click.option("--json", "as_json", is_flag=True, help="Print the run summary as JSON.")
+@common
+def localize(log_path: str, map_path: str | None, sensors: str, out: str | None, as_json: bool,
+             config_path: str | None, sets: tuple[str, ...], quiet: bool) -> None:
+    """Global localization on the 2½-D fuzzy possibility grid, from total ignorance.
+
+    Writes /estimate, /localization, /belief (≤ 1 Hz) and a copy of /ground_truth.
+
+    \b
+    Examples:
+      fuzzyseg localize logs/office-seed0.mcap
+      fuzzyseg localize logs/office-seed0.mcap --sensors laser --out logs/laser-only.localized.mcap
+      fuzzyseg localize bag_folder/ --map floor.yaml --set grid.cell_size=0.05
+    """
+    cfg = _config(config_path, sets)
+    use = _sensors(sensors)
+    from .io.log import read_log, write_results
+    from .localize import localize as run_localization
+
+    log = read_log(log_path)
+    if map_path:
+        from .io.rosmap import load_map
+        line_map = load_map(map_path)
+    elif log.line_map is not None:
+        line_map = log.line_map
+    else:
+        raise FuzzysegError(f"{log_path}: the log carries no map.json; give --map MAP")
+    target = Path(out) if out else LOGS / f"{_stem(log_path)}.localized.mcap"
+    progress = Progress("localize", quiet or as_json)
+    run = run_localization(log, line_map, cfg, use, progress=progress)
+    progress.close()
+    run.name = _stem(target)
+    write_results(target, run, {**run.run_info, "source": str(log_path),
+                                "sensors": ",".join(use)})
+    est = run.estimates
+    conv = est.converged.nonzero()[0]
+    t_conv = (est.stamps_ns[conv[0]] - log.start_ns) / 1e9 if len(conv) else None
+    duration = (log.end_ns - log.start_ns) / 1e9
+    cpu = float(run.run_info.get("cpu_s", "nan"))
+    summary = {"output": str(target), "cycles": len(est), "converged": bool(len(conv)),
+               "convergence_time_s": t_conv, "cpu_s": cpu,
+               "ms_per_cycle": 1000 * cpu / max(len(est), 1),
+               "realtime_factor": duration / cpu if cpu > 0 else None}
+    if as_json:
+        click.echo(json.dumps(summary, indent=1))
+        return
+    conv_text = f"converged at {t_conv:.1f} s" if t_conv is not None else "never converged"
+    _say(quiet, f"wrote {target}: {len(est)} cycles, {conv_text}, "
+                f"{summary['ms_per_cycle']:.1f} ms/cycle, "
+                f"{summary['realtime_factor'] or 0:.0f}x real time")
+
+
+@cli.command()
+@click.argument("results", nargs=-1, metavar="[RES.mcap ...]")
+@click.option("--out", "-o", type=str, default=None, help="Output folder [logs/report].")
+@click.option("--compare", multiple=True, metavar="NAME=FILE.tum",
+              help="An external trajectory (TUM format) to put beside ours, e.g. amcl=amcl.tum.")
+@click.option("--json", "as_json", is_flag=True, help="Print metrics.json to stdout.")
+@click.option("--quiet", "-q", is_flag=True, help="Print nothing but errors.")
+def report(results: tuple[str, ...], out: str | None, compare: tuple[str, ...], as_json: bool,
+           quiet: bool) -> None:
+    """Trajectory and error figures, metrics.json and report.md from localization results.
+
+    Without arguments, reports on every logs/*.localized.mcap.
+
+    \b
+    Examples:
+      fuzzyseg report
+      fuzzyseg report logs/a.localized.mcap logs/b.localized.mcap --out logs/ab
+      fuzzyseg report logs/run.localized.mcap --compare amcl=amcl.tum --json
+    """
+    from .io.log import read_results
+    from .report.metrics import read_tum
+    from .report.report import make_report
+
+    paths = [Path(p) for p in results] or sorted(LOGS.glob("*.localized.mcap"))
+    if not paths:
+        raise FuzzysegError("no results given and no logs/*.localized.mcap found; "
+                            "run fuzzyseg localize first")
+    external = {}
+    for item in compare:
+        name, sep, file = item.partition("=")
+        if not sep or not name or not file:
+            raise FuzzysegError(f"--compare {item!r}: expected NAME=FILE.tum")
+        external[name] = read_tum(file)
+    runs = [read_results(p) for p in paths]
+    target = Path(out) if out else LOGS / "report"
+    metrics = make_report(runs, target, compare=external)
+    if as_json:
+        click.echo(json.dumps(metrics, indent=1))
+        return
+    _say(quiet, f"wrote {target}/metrics.json, trajectory.png, errors.png, report.md")
+    for r in metrics["runs"]:
+        if r["converged"] and r["position_error_m"]:
+            pe, he = r["position_error_m"], r["heading_error_deg"]
+            _say(quiet, f"  {r['name']}: converged at {r['convergence_time_s']:.1f} s, position "
+                        f"mean {pe['mean']:.3f} max {pe['max']:.3f} m, heading mean "
+                        f"{he['mean']:.1f} max {he['max']:.1f}°, box {r['box_containment']:.0%}")
+        elif r["converged"]:
+            _say(quiet, f"  {r['name']}: converged at {r['convergence_time_s']:.1f} s "
+                        "(no ground truth to score against)")
+        else:
+            _say(quiet, f"  {r['name']}: never converged")
+
+
+@cli.command()
+@click.argument("log_path", metavar="LOG")
+@click.option("--json", "as_json", is_flag=True, help="Print as JSON.")
+def info(log_path: str, as_json: bool) -> None:
+    """Topics, types, counts, duration and attachments of an MCAP file or ROS 2 bag.
+
+    \b
+    Examples:
+      fuzzyseg info logs/office-seed0.mcap
+      fuzzyseg info path/to/rosbag2_folder --json
+    """
+    from .io.log import log_info
+
+    data = log_info(log_path)
+    if as_json:
+        click.echo(json.dumps(data, indent=1, default=str))
+        return
+    click.echo(f"{log_path}")
+    click.echo(f"  duration: {data.get('duration_s', 0):.2f} s")
+    for t in data.get("topics", []):
+        click.echo(f"  {t['topic']:<28} {t['type']:<42} {t['count']:>7}")
+    for a in data.get("attachments", []):
+        click.echo(f"  attachment {a['name']} ({a['size']} bytes)")
+    for m in data.get("metadata", []):
+        click.echo(f"  metadata {m}")
+
+
+@cli.group(name="import")
+def import_cmd() -> None:
+    """Convert other people's logs into a fuzzyseg MCAP log."""
+
+
+@import_cmd.command(name="carmen")
+@click.argument("file", metavar="FILE.log[.gz]")
+@click.option("--out", "-o", type=str, default=None, help="Output MCAP [logs/<stem>.mcap].")
+@click.option("--map", "map_path", type=str, default=None,
+              help="A map to attach as map.json (line map JSON or ROS map YAML).")
+@click.option("--quiet", "-q", is_flag=True, help="Print nothing but errors.")
+def import_carmen(file: str, out: str | None, map_path: str | None, quiet: bool) -> None:
+    """Import a CARMEN log (ODOM, FLASER, RLASER, ROBOTLASER1 lines).
+
+    For corrected logs the reference poses go on /ground_truth and the raw odometry
+    is recovered.
+
+    \b
+    Examples:
+      fuzzyseg import carmen intel-corrected.log.gz
+      fuzzyseg import carmen intel.log --map intel.json --out logs/intel.mcap
+    """
+    from .io.carmen import read_carmen
+    from .io.log import write_log
+
+    log = read_carmen(file)
+    if map_path:
+        from .io.rosmap import load_map
+        log.line_map = load_map(map_path)
+    target = Path(out) if out else LOGS / f"{_stem(file)}.mcap"
+    write_log(target, log)
+    n = len(log.scans) if log.scans is not None else 0
+    gt = "with" if log.ground_truth is not None else "without"
+    _say(quiet, f"wrote {target} ({n} scans, {gt} reference poses)")
+
+
+@cli.command()
+@click.option("--config", "config_path", type=str, default=None, metavar="FILE.toml")
+@click.option("--set", "sets", multiple=True, metavar="SECTION.NAME=VALUE")
+def params(config_path: str | None, sets: tuple[str, ...]) -> None:
+    """Print every parameter in force, as TOML (a starting point for --config)."""
+    cfg = _config(config_path, sets)
+    for section, values in cfg.to_dict().items():
+        click.echo(f"[{section}]")
+        for k, v in values.items():
+            if isinstance(v, str):
+                v = json.dumps(v)
+            elif isinstance(v, bool):
+                v = str(v).lower()
+            elif isinstance(v, tuple | list):
+                v = json.dumps(list(v))
+            click.echo(f"{k} = {v}")
+        click.echo("")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: run the CLI, turning every error into one line and an exit status."""
+    try:
+        cli.main(args=argv, prog_name="fuzzyseg", standalone_mode=False)
+    except FuzzysegError as exc:
+        click.echo(f"fuzzyseg: error: {exc}", err=True)
+        return 1
+    except click.exceptions.UsageError as exc:
+        msg = exc.format_message()
+        cmd = exc.ctx.command_path if exc.ctx else "fuzzyseg"
+        click.echo(f"fuzzyseg: usage error: {msg} (see '{cmd} --help')", err=True)
+        return 2
+    except click.ClickException as exc:
+        click.echo(f"fuzzyseg: error: {exc.format_message()}", err=True)
+        return 1
+    except click.exceptions.Exit as exc:
+        return exc.exit_code
+    except click.exceptions.Abort:
+        click.echo("fuzzyseg: interrupted", err=True)
+        return 130
+    except KeyboardInterrupt:
+        click.echo("fuzzyseg: interrupted", err=True)
+        return 130
+    except BrokenPipeError:
+        return 1
+    except Exception as exc:  # a bug: still one line, the traceback on request
+        if os.environ.get("FUZZYSEG_DEBUG"):
+            raise
+        click.echo(f"fuzzyseg: internal error: {type(exc).__name__}: {exc} "
+                   "(set FUZZYSEG_DEBUG=1 for a traceback, and please report it)", err=True)
+        return 3
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

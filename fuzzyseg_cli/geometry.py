@@ -1,0 +1,71 @@
+"""Planar geometry: angles, poses ``(x, y, yaw)`` and lines ``x cos θ + y sin θ = ρ``."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .fuzzy import wrap_angle
+
+__all__ = ["wrap_angle", "compose", "inverse", "relative", "transform_points",
+           "line_from_endpoints", "transform_lines", "point_line_distance"]
+
+
+def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a ⊕ b``: pose ``b`` (expressed in frame ``a``) in ``a``'s parent frame. (..., 3)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    x = a[..., 0] + c * b[..., 0] - s * b[..., 1]
+    y = a[..., 1] + s * b[..., 0] + c * b[..., 1]
+    return np.stack([x, y, wrap_angle(a[..., 2] + b[..., 2])], axis=-1)
+
+
+def inverse(a: np.ndarray) -> np.ndarray:
+    """``⊖a``, so that ``compose(inverse(a), a) = 0``."""
+    a = np.asarray(a, dtype=float)
+    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
+    x = -c * a[..., 0] - s * a[..., 1]
+    y = s * a[..., 0] - c * a[..., 1]
+    return np.stack([x, y, wrap_angle(-a[..., 2])], axis=-1)
+
+
+def relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``⊖a ⊕ b``: pose ``b`` seen from pose ``a`` (both in the same frame)."""
+    return compose(inverse(a), b)
+
+
+def transform_points(pose: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Points (N, 2) given in frame ``pose`` expressed in its parent frame."""
+    pose, pts = np.asarray(pose, dtype=float), np.asarray(pts, dtype=float)
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    return np.stack([pose[0] + c * pts[..., 0] - s * pts[..., 1],
+                     pose[1] + s * pts[..., 0] + c * pts[..., 1]], axis=-1)
+
+
+def line_from_endpoints(p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(ρ, θ)`` of the lines through ``p`` and ``q`` (..., 2), with ρ ≥ 0.
+
+    θ is the direction of the normal from the origin to the line; for a line through
+    the origin θ is the normal pointing left of ``p → q``.
+    """
+    p, q = np.asarray(p, dtype=float), np.asarray(q, dtype=float)
+    d = q - p
+    theta = np.arctan2(d[..., 0], -d[..., 1])  # direction of the left normal (-dy, dx)
+    n = np.stack([np.cos(theta), np.sin(theta)], axis=-1)
+    rho = (p * n).sum(axis=-1)
+    flip = rho < 0
+    return np.abs(rho), wrap_angle(np.where(flip, theta + np.pi, theta))
+
+
+def transform_lines(pose: np.ndarray, rho: np.ndarray, theta: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Lines ``(ρ, θ)`` given in frame ``pose`` expressed in its parent frame (ρ ≥ 0)."""
+    pose = np.asarray(pose, dtype=float)
+    th = np.asarray(theta, dtype=float) + pose[2]
+    r = np.asarray(rho, dtype=float) + pose[0] * np.cos(th) + pose[1] * np.sin(th)
+    return np.abs(r), wrap_angle(np.where(r < 0, th + np.pi, th))
+
+
+def point_line_distance(pts: np.ndarray, rho: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Signed distance ``x cos θ + y sin θ − ρ`` of points (..., 2) from lines."""
+    pts = np.asarray(pts, dtype=float)
+    return pts[..., 0] * np.cos(theta) + pts[..., 1] * np.sin(theta) - rho
