@@ -36,9 +36,10 @@ PAPER = {
 
 def run_one(world: str, seed: int, duration: float) -> str:
     """Simulate, localize and save one experiment; returns the results path."""
+    from fuzzyseg_cli.localize import localize
+
     from fuzzyseg_cli.config import Config
     from fuzzyseg_cli.io.log import write_log, write_results
-    from fuzzyseg_cli.localize import localize
     from fuzzyseg_cli.sim.simulate import simulate
     from fuzzyseg_cli.sim.worlds import load_world
 

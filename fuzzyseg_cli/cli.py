@@ -111,10 +111,12 @@ def cli() -> None:
 @click.option("--world", default="office", show_default=True,
               help="A shipped world (office, corridor, lab) or a line-map JSON file.")
 @click.option("--duration", type=float, default=None, help="Log length [s] (default 180).")
-@click.option("--seed", type=int, default=None, help="Random seed (default 0): same seed, same log.")
+@click.option("--seed", type=int, default=None,
+              help="Random seed (default 0): same seed, same log.")
 @click.option("--route", type=str, default=None, metavar="FILE",
               help="Waypoints to drive (JSON {\"waypoints\": [[x, y], ...]} or CSV x,y).")
-@click.option("--out", "-o", type=str, default=None, help="Output MCAP [logs/<world>-seed<seed>.mcap].")
+@click.option("--out", "-o", type=str, default=None,
+              help="Output MCAP [logs/<world>-seed<seed>.mcap].")
 @common
 def simulate(world: str, duration: float | None, seed: int | None, route: str | None,
              out: str | None, config_path: str | None, sets: tuple[str, ...], quiet: bool) -> None:
@@ -158,7 +160,8 @@ def simulate(world: str, duration: float | None, seed: int | None, route: str | 
 
 @cli.command()
 @click.argument("log_path", metavar="LOG")
-@click.option("--out", "-o", type=str, default=None, help="Output MCAP [logs/<stem>.segments.mcap].")
+@click.option("--out", "-o", type=str, default=None,
+              help="Output MCAP [logs/<stem>.segments.mcap].")
 @click.option("--sensors", default="laser,sonar", show_default=True, help="Sensors to use.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 @common
