@@ -110,7 +110,8 @@ def line_map_from_dict(data: object, source: str = "line map") -> LineMap:
             if len(a) != 2 or len(b) != 2:
                 raise ValueError
         except (KeyError, TypeError, ValueError):
-            raise FuzzysegError(f"{source}: segment {i} needs 'start' and 'end' as [x, y]") from None
+            raise FuzzysegError(
+                f"{source}: segment {i} needs 'start' and 'end' as [x, y]") from None
         mat = s.get("material", "wall")
         if mat not in MATERIALS:
             raise FuzzysegError(f"{source}: segment {i} has unknown material {mat!r}")
