@@ -26,7 +26,7 @@ demo: $(STAMP)
 	@echo "demo done: open $(DEMO)/report/report.md"
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -p no:cacheprovider
+	$(BIN)/python -m pytest -q -p no:cacheprovider
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks.run

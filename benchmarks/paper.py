@@ -36,16 +36,15 @@ PAPER = {
 
 def run_one(world: str, seed: int, duration: float) -> str:
     """Simulate, localize and save one experiment; returns the results path."""
-    from fuzzyseg_cli.localize import localize
-
     from fuzzyseg_cli.config import Config
     from fuzzyseg_cli.io.log import write_log, write_results
+    from fuzzyseg_cli.localize import localize
     from fuzzyseg_cli.sim.simulate import simulate
     from fuzzyseg_cli.sim.worlds import load_world
 
     cfg = Config()
     cfg.sim = dataclasses.replace(cfg.sim, duration=duration, seed=seed)
-    log = simulate(load_world(world), cfg.sim)
+    log = simulate(load_world(world), cfg.sim, world_name=world)
     name = f"{world}-seed{seed}"
     write_log(LOGS / f"{name}.mcap", log)
     run = localize(log, log.line_map, cfg, ("laser", "sonar"))

@@ -2,8 +2,8 @@
 
 The pipeline, one module per stage::
 
-    log -> readings -> fuzzy segments -> local segment map -> possibility grid -> estimates -> report
-    io/     records     segments/        fusion.py            grid/               localize.py  report/
+    log -> readings -> fuzzy segments -> local map -> possibility grid -> estimates -> report
+    io/    records     segments/         fusion.py    grid/               localize.py  report/
 """
 
 __version__ = "0.1.0"

@@ -150,7 +150,7 @@ def simulate(world: str, duration: float | None, seed: int | None, route: str | 
     target = Path(out) if out else LOGS / f"{name}-seed{sim.seed}.mcap"
     progress = Progress("simulate", quiet)
     t0 = time.perf_counter()
-    log = run_simulation(line_map, sim, route=waypoints, progress=progress)
+    log = run_simulation(line_map, sim, route=waypoints, progress=progress, world_name=name)
     progress.close()
     write_log(target, log)
     dt = time.perf_counter() - t0

@@ -27,32 +27,204 @@ from .errors import FuzzysegError
 
 @dataclass
 class SimConfig:
-    """The simulated robot, sensors and route (``fuzzyseg simulate``)."""
+    """The simulated robot, sensors and route (``fuzzyseg simulate``).
 
-    duration: float = 180.0  # s, log length
-    seed: int = 0
+    Modelled on the paper's platform (SPEC §6): an iRobot ATRV Jr with skid steering, a
+    SICK LMS laser (180° forward) and 17 sonars mostly forward and to the sides.
+    """
+
+    duration: float = 180.0  # s, log length (the paper's runs are a few minutes)
+    seed: int = 0  # -, seeds every random stream (start pose, slip, noise): same seed, same log
+    # --- timing
+    sim_rate: float = 100.0  # Hz, internal integration rate (>= 50 Hz so arcs integrate exactly)
+    odom_rate: float = 50.0  # Hz, /odom and /ground_truth rate (a typical base controller)
+    control_rate: float = 20.0  # Hz, the driver's (route follower's) command rate
+    # --- robot body and motion (ATRV Jr: ~0.78 x 0.55 m, 4 wheels, skid steering)
+    robot_radius: float = 0.45  # m, disc that covers the footprint; the route keeps it clear
+    track: float = 0.46  # m, nominal wheel track used by the kinematic (odometry) model
+    v_min: float = 0.3  # m/s, cruising speed in tight places (a walking-pace indoor drive)
+    v_max: float = 0.6  # m/s, cruising speed in open space
+    w_max: float = 0.6  # rad/s, fastest commanded yaw rate (turning in place or in an arc)
+    accel: float = 0.5  # m/s^2, forward acceleration limit of the base
+    yaw_accel: float = 1.5  # rad/s^2, yaw acceleration limit of the base
+    # --- skid-steer slip: true yaw rate = slip(t) x kinematic yaw rate
+    slip_mean: float = 0.87  # -, mean of the slip factor (skid steering turns less than commanded)
+    slip_std: float = 0.02  # -, stationary std of the slip factor (floor and load vary)
+    slip_tau: float = 6.0  # s, correlation time of the slip process (Ornstein-Uhlenbeck)
+    odom_slip: float = 0.875  # -, slip factor the odometry assumes (an imperfect calibration)
+    lateral_skid: float = 0.08  # s, lateral skid speed per (m/s x rad/s) when arcing, outward
+    forward_slip: float = 0.02  # -, wheels turn this fraction more than the ground moves
+    encoder_noise: float = 0.01  # m/s, white noise on each measured wheel speed per step
+    wheel_scale_std: float = 0.0005  # -, std of each wheel's radius error (fixed per seed)
+    # --- laser (SICK LMS)
+    laser_beams: int = 181  # -, beams over the field of view (181 = 1°, 361 = 0.5°)
+    laser_fov_deg: float = 180.0  # deg, forward field of view
+    laser_range_min: float = 0.05  # m, closer readings are invalid
+    laser_range_max: float = 8.0  # m, usable range; beyond it no return (inf)
+    laser_noise: float = 0.01  # m, Gaussian range noise (SICK LMS ~1 cm)
+    laser_dropout: float = 0.01  # -, fraction of beams with no return (NaN) at random
+    laser_rate: float = 10.0  # Hz, scans per second
+    laser_mount: tuple[float, ...] = (0.2, 0.0, 0.0)  # m, m, rad: laser pose in base_link
+    # --- sonar ring (17 Polaroid-style transducers)
+    sonar_cone_deg: float = 25.0  # deg, full beam cone
+    sonar_range_min: float = 0.15  # m, blanking distance
+    sonar_range_max: float = 5.0  # m, beyond it (or no echo) the reading is max range
+    sonar_noise: float = 0.02  # -, relative Gaussian range noise (a few %)
+    sonar_rate: float = 4.0  # Hz, firings per transducer per second
+    sonar_groups: int = 5  # -, transducers fire in this many interleaved groups (no crosstalk)
+    sonar_rays: int = 7  # -, rays cast across the cone to find the nearest echo
+    sonar_incidence_deg: float = 8.0  # deg, max ray-to-normal angle of a direct echo (specular)
+    sonar_multipath: float = 0.15  # -, probability that a specular miss returns a long echo
+    # --- route (automatic tour) and its follower
+    clearance_margin: float = 0.08  # m, added to robot_radius: the route's hard clearance
+    preferred_clearance: float = 1.2  # m, paths are pushed to keep this much where there is room
+    route_cell: float = 0.1  # m, planning grid resolution
+    waypoint_area: float = 3.0  # m^2, free area per tour waypoint (spreads the tour over rooms)
+    lookahead: float = 0.45  # m, pure-pursuit lookahead distance along the path
+    turn_in_place_deg: float = 35.0  # deg, heading error above which the robot turns in place
 
 
 @dataclass
 class LaserSegmentConfig:
-    """Fuzzy segments from laser scans (SPEC §3.1)."""
+    """Fuzzy segments from laser scans (SPEC §3.1).
+
+    Defaults tuned on simulated office logs (``fuzzyseg_cli.sim``, seeds 1-3, default
+    noise); ``benchmarks/bench_segments.py`` measures them (docs/segments-benchmark.md).
+    """
+
+    range_max: float = 30.0  # m, returns beyond it are dropped (SICK LMS data sheet: ~30 m usable)
+    # --- breakpoint split (Borges & Aldon adaptive threshold): consecutive points further
+    # apart than r·sin(Δφ)/sin(λ − Δφ) + 3σ start a new run
+    breakpoint_lambda_deg: float = 10.0  # deg, shallowest beam-to-wall incidence still one run
+    breakpoint_sigma: float = 0.01  # m, range noise allowed for in the threshold (SICK ~1 cm)
+    # --- iterative end-point fit
+    delta_max: float = 0.04  # m, max point-to-chord distance of a group (4σ of 1 cm noise)
+    n_min: int = 10  # -, fewest points (6-8 let through short far pieces with σΔθ > 0.5°)
+    end_trim: float = 0.025  # m, an end point this far off its group's line is dropped (2.5σ)
+    min_length: float = 0.3  # m, shorter segments are dropped (door frames, clutter)
+    # --- uncertainty
+    # t1 alone missed the sim's truth in 7 % of matched segments (Student-t promises 5 %),
+    # most often on long ones; 1.5 mm brings the support to ~97 %. Real SICK data has a
+    # range bias of its own: measure the calibration there and raise this if it falls short
+    rho_floor: float = 0.0015  # m, std of a systematic range error no scatter shows (⊕ t1)
+    # eq. 7 for laser segments: at extraction a = 0 (t3 = 0); the local map uses these to
+    # inflate a laser segment as the robot moves on (same odometry as the sonar's k3, k4)
+    k3: float = 0.004  # -, core half-width of t3 per metre travelled by odometry
+    k4: float = 0.01  # -, support half-width of t3 per metre travelled by odometry
 
 
 @dataclass
 class SonarSegmentConfig:
-    """Fuzzy segments from the sonar ring buffer (SPEC §3.2)."""
+    """Fuzzy segments from the sonar ring buffer (SPEC §3.2).
+
+    Defaults tuned on simulated office logs (``fuzzyseg_cli.sim``, seeds 1-3, default
+    noise); ``benchmarks/bench_segments.py`` measures them (docs/segments-benchmark.md).
+    """
+
+    buffer_size: int = 20  # -, readings kept per transducer (m): 5 s at 4 Hz, ~2.5 m of travel
+    range_threshold: float = 3.0  # m, longer readings are not used (wide cone, multipath)
+    delta_max: float = 0.35  # m, max distance between consecutive points (SPEC reference)
+    gap: int = 10  # -, max consecutive outliers while growing a group (SPEC reference)
+    ang_deg: float = 15.0  # deg, max direction change while growing a group (SPEC reference)
+    # "chord": P_w→o_i (P_w: latest member >= delta_max back) against the chord P_1→P_u;
+    # "step": P_u→o_i against P_(u-1)→P_u (SPEC literally). Range noise turns 0.1 m steps
+    # at random: "step" kept half the segments (86 % vs 75 % matching a wall, seeds 1-3)
+    ang_test: str = "chord"  # -, which direction the ang test compares (see segments/sonar.py)
+    min_points: int = 5  # -, fewest readings (SPEC: 4; 5 lifts the match rate 70 -> 75 %)
+    min_length: float = 0.3  # m, shorter segments are dropped (SPEC reference)
+    extract_rate: float = 10.0  # Hz, extraction rate when a log has sonar but no laser scans
+    # --- uncertainty (eq. 6, 7). t1 alone held the truth in 84 % of matched segments;
+    # these bring the support to ~96 % and the core to ~76 % (seeds 1-3, office, 120 s)
+    rho_floor: float = 0.0  # m, std of a systematic error no scatter shows (t2 covers it)
+    k1: float = 0.003  # -, core half-width of t2 per metre of mean range (eq. 6)
+    k2: float = 0.008  # -, support half-width of t2 per metre of mean range (eq. 6)
+    k3: float = 0.004  # -, core half-width of t3 per metre travelled by odometry (eq. 7)
+    k4: float = 0.01  # -, support half-width of t3 per metre travelled by odometry (eq. 7)
 
 
 @dataclass
 class FusionConfig:
     """Collinearity, fusion and the local fuzzy segment map (SPEC §4)."""
 
+    # --- collinearity (SPEC §4): both matching degrees above their threshold, and close
+    eps_theta: float = 0.2  # -, min M(θ1+tθ1, θ2+tθ2): for equal sets (core = support/2) the
+    # centres may differ by up to ~1.2 support half-widths (M = 0.33 at 1.0, 0.21 at 1.2)
+    eps_rho: float = 0.2  # -, min M(ρ1+tρ1, ρ2+tρ2) at the overlap: same tolerance for offsets
+    gap: float = 0.5  # m, max gap between projections: bridges dropouts, doors stay open
+    max_angle_deg: float = 15.0  # deg, hard cap on the orientation difference (wide sonar sets)
+    # --- fusion (eq. 11-12)
+    k_cap: int = 100  # -, cap of k1 + k2 so that new evidence keeps >= ~1/3 of the weight
+    widen_gain: float = 1.0  # -, tρ grows by gain x 2·w1·w2 x (line distance at the overlap):
+    # 1 = each part's set widened just enough to cover its own line again
+    laser_dominates: bool = True  # -, laser + sonar-only fusion keeps the laser part's line,
+    # tρ and ends (sonar adds k): a 25° cone smears ends by ~r·tan(12.5°) and its tρ is ~10x
+    # wider, so sonar confirms a laser wall but neither moves, blurs nor extends it
+    max_spacing: float = 0.5  # m, segments whose readings average further apart are not
+    # fused in (a grazing laser view across a gap joins far points: its extent is not seen)
+    # --- local map: dead-reckoning inflation t3 (eq. 7) per metre travelled since update
+    inflate_core_per_m: float = 0.02  # m/m, k3: core half-width growth (same as laser.k3:
+    # skid-steer odometry drifts ~2 % of the distance travelled)
+    inflate_support_per_m: float = 0.05  # m/m, k4: support half-width growth (= laser.k4)
+    # --- local map: what is dropped
+    max_travel: float = 6.0  # m, drop a segment not updated for this much travel (stale)
+    max_t_rho: float = 0.5  # m, drop a segment whose tρ support half-width exceeds this
+    min_length: float = 0.15  # m, drop shorter segments (too short to give an orientation)
+    # --- global map (fuzzyseg map)
+    place_core: float = 0.01  # m, core half-width added for the pose used to place segments
+    place_support: float = 0.03  # m, its support half-width (interpolated pose, timing jitter)
+    global_k_cap: int = 5000  # -, k cap in the global map: all scans average, none dominates
+    global_min_obs: int = 3  # -, keep only segments fused from >= this many extractions
+    global_min_k: int = 20  # -, and from >= this many readings
+    global_min_length: float = 0.3  # m, and at least this long
+
 
 @dataclass
 class GridConfig:
-    """The 2½-D fuzzy possibility grid (SPEC §5)."""
+    """The 2½-D fuzzy possibility grid (SPEC §5) and the localization loop."""
 
-    cell_size: float = 0.10  # m
+    cell_size: float = 0.10  # m, grid resolution (the paper's 10 cm)
+    margin: float = 0.5  # m, grid = map bounding box grown by this on every side
+    # --- sensor model (observe)
+    laser_range: float = 8.0  # m, laser walls farther than this are not visible (capped by log)
+    sonar_range: float = 5.0  # m, sonar walls farther than this are not visible (capped by log)
+    visibility_bins: int = 240  # -, angular bins of the per-cell line-of-sight sweep
+    visibility_slack: float = 0.35  # m, a map segment visible from the cell centre counts as
+    #   visible from every cell this close: the sensors sit up to ~0.3 m off the robot centre
+    #   and the robot may be anywhere in its cell (seeing through a doorway from its edge)
+    range_slack: float = 0.5  # m, visibility range beyond the sensor's maximum range
+    obs_floor: float = 0.15  # -, bias of S(.|r): possibility a cell keeps if r matches nothing
+    rho_core_min: float = 0.03  # m, floor on the core half-width of t_rho (unmodelled error)
+    rho_support_min: float = 0.10  # m, floor on the support half-width of t_rho
+    heading_core_map_deg: float = 1.0  # deg, added core of induced headings (map imprecision)
+    heading_support_map_deg: float = 4.0  # deg, added support of induced headings
+    extent_margin: float = 0.4  # m, observed endpoints may overhang the map segment this much
+    collinear_gap: float = 1.2  # m, the extent check spans collinear map segments this close
+    # --- update
+    bias_floor: float = 1e-3  # -, no cell's bias drops below this: every cell stays recoverable
+    height_floor: float = 1e-6  # -, heights never drop below this (float32 underflow)
+    outlier_gate: float = 0.3  # -, an observation whose product with the belief peaks below
+    #   this everywhere is an outlier and is not applied (a truly lost robot still recovers:
+    #   the gate is relative to the belief, and the bias lets other cells rise)
+    conflict_to_bias: float = 1.0  # -, share of the normalisation (1 - max height) moved to bias
+    update_min_d: float = 0.10  # m, apply observations only after moving this far (AMCL-like)
+    update_min_a_deg: float = 5.0  # deg, ... or after turning this much
+    # --- predict (blur per applied motion)
+    blur_min: float = 0.05  # m, minimum dilation radius per predict (never sharpen by motion)
+    blur_per_m: float = 0.10  # m/m, dilation radius growth per metre travelled
+    heading_blur_min_deg: float = 0.5  # deg, minimum heading widening per predict
+    heading_core_per_rad: float = 0.10  # rad/rad, core widening per radian turned (slip)
+    heading_support_per_rad: float = 0.25  # rad/rad, support widening per radian turned (skid
+    #   steering: true yaw rate differs from odometry by up to ~20 %)
+    heading_per_m_deg: float = 2.0  # deg/m, heading widening per metre travelled
+    # --- estimate
+    peak_threshold: float = 0.8  # -, cells above this height form the region of highest poss.
+    box_threshold: float = 0.05  # -, cells (and headings) above this possibility span the box
+    reliability_threshold: float = 0.5  # -, converged needs at least this reliability
+    blob_size: float = 1.0  # m, converged needs the peak region to fit in this square
+    peak_area_ref: float = 0.25  # m^2, a peak region up to this area costs no reliability
+    # --- loop
+    cycle_rate: float = 10.0  # Hz, cycle rate when the log has no laser scans
+    snapshot_period: float = 1.0  # s, at most one /belief snapshot per this period
 
 
 @dataclass

@@ -101,13 +101,15 @@ class Log:
     @property
     def start_ns(self) -> int:
         """Earliest stamp of any reading in the log [ns]."""
-        firsts = [t.stamps_ns[0] for t in (self.odom, self.scans, self.sonar) if t is not None and len(t)]
+        tracks = (self.odom, self.scans, self.sonar)
+        firsts = [t.stamps_ns[0] for t in tracks if t is not None and len(t)]
         return int(min(firsts)) if firsts else 0
 
     @property
     def end_ns(self) -> int:
         """Latest stamp of any reading in the log [ns]."""
-        lasts = [t.stamps_ns[-1] for t in (self.odom, self.scans, self.sonar) if t is not None and len(t)]
+        tracks = (self.odom, self.scans, self.sonar)
+        lasts = [t.stamps_ns[-1] for t in tracks if t is not None and len(t)]
         return int(max(lasts)) if lasts else 0
 
 

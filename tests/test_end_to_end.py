@@ -4,6 +4,8 @@ localize → report, and the one-line errors a user meets with bad input."""
 import json
 import shutil
 import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -83,9 +85,13 @@ def test_localize_then_report(short_log, tmp_path, capsys):
         assert (report / name).stat().st_size > 1000
 
 
-@pytest.mark.skipif(shutil.which("pymcap-cli") is None, reason="pymcap-cli not installed")
+DOCTOR = shutil.which("pymcap-cli", path=str(Path(sys.executable).parent)) or shutil.which(
+    "pymcap-cli")
+
+
+@pytest.mark.skipif(DOCTOR is None, reason="pymcap-cli not installed")
 def test_log_passes_an_independent_mcap_validator(short_log):
-    proc = subprocess.run(["pymcap-cli", "doctor", str(short_log)], capture_output=True,
+    proc = subprocess.run([DOCTOR, "doctor", str(short_log)], capture_output=True,
                           text=True, check=False)
     assert proc.returncode == 0, proc.stdout + proc.stderr
 

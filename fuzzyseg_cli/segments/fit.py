@@ -228,7 +228,8 @@ def build_segments(rho: np.ndarray, theta: np.ndarray, t_rho: np.ndarray, start:
 
 
 def fuzzy_segment_from_points(points: np.ndarray, t_extra: np.ndarray | None, config: Any,
-                              source: int, oldest_ns: int) -> FuzzySegments:
+                              source: int, oldest_ns: int,
+                              origin: np.ndarray | None = None) -> FuzzySegments:
     """One fuzzy segment fitted to ``points`` (k, 2) [m], k ≥ 3, in their frame.
 
     Eigenvector fit; endpoints = projections of the extreme points; ``tρ = t1 ⊕ t_extra``
@@ -236,12 +237,19 @@ def fuzzy_segment_from_points(points: np.ndarray, t_extra: np.ndarray | None, co
     and ``t_extra`` (4,) is the sum of the other sources (``t2 ⊕ t3``) or ``None``;
     ``tθ`` from eq. 4. ``config`` is a :class:`LaserSegmentConfig` or
     :class:`SonarSegmentConfig`; ``source`` is ``LASER`` or ``SONAR``.
+
+    ``origin`` (2,): the point from which the offset's standard error is measured (see
+    :func:`fit_group`), by default the frame's origin. Give the robot's position when the
+    frame is ``odom``: the segment will be used as seen from the robot.
     """
     pts = np.ascontiguousarray(points, dtype=float).reshape(-1, 2)
     if len(pts) < 3:
         raise ValueError("a fuzzy segment needs at least 3 points")
-    rho, theta, s, x0, y0, x1, y1 = fit_group(pts[:, 0].copy(), pts[:, 1].copy(), 0,
-                                              len(pts) - 1)
+    xs, ys = pts[:, 0].copy(), pts[:, 1].copy()
+    rho, theta, s, x0, y0, x1, y1 = fit_group(xs, ys, 0, len(pts) - 1)
+    if origin is not None:
+        o = np.asarray(origin, dtype=float)
+        s = fit_group(xs - o[0], ys - o[1], 0, len(pts) - 1)[2]
     t_rho = t1_trapezoids(np.array([s]), np.array([len(pts)]),
                           float(getattr(config, "rho_floor", 0.0)))
     if t_extra is not None:

@@ -1,0 +1,440 @@
+"""Fusing fuzzy segments (SPEC §4): collinearity, eq. 11-12, the local and global maps.
+
+All functions work on :class:`~fuzzyseg_cli.segments.fit.FuzzySegments` in one frame
+(metres, radians). Lines are undirected: ``(ρ, θ)`` and ``(−ρ, θ + π)`` are the same line,
+which matters for lines through (or near) the origin.
+
+Pair geometry (shared by :func:`collinear_pairs` and :func:`fuse_pair`): the second line is
+first aligned to the first (flipped by π when the normals point apart), the mean
+orientation ``φ`` is the k-weighted circular mean, and the common line direction is
+``u = (−sin φ, cos φ)``. The overlap of the two segments' projections on ``u`` has a centre
+``O``; each line's offset is measured along ``n = (cos φ, sin φ)`` at ``O`` (a frame rotated to
+the mean orientation, at the overlap), so that a small angle difference far from the
+origin does not show up as a large ρ difference.
+
+Source of a fused segment: ``LASER`` if either part is laser-backed, else ``SONAR``; so
+``SONAR`` means "only sonar supports it" (the global map calls it ``glass``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import fuzzy
+from .config import Config, FusionConfig
+from .errors import FuzzysegError
+from .io.linemap import LineMap
+from .segments.fit import LASER, SONAR, FuzzySegments, transform_segments
+
+__all__ = ["collinear_pairs", "fuse_pair", "fuse_all", "LocalMap", "build_global_map",
+           "line_map_to_segments", "segments_to_line_map", "theta_from_rho"]
+
+
+# ---------------------------------------------------------------------------- helpers
+
+def theta_from_rho(t_rho: np.ndarray, length: np.ndarray) -> np.ndarray:
+    """``tθ`` from ``tρ`` (n, 4) [m] and segment length (n,) [m] by eq. 4 [rad]."""
+    t_rho = np.asarray(t_rho, dtype=float)
+    ell = np.maximum(np.asarray(length, dtype=float), 1e-6)
+    th0 = np.arctan(2.0 * t_rho[..., 3] / ell)
+    th1 = np.arctan(2.0 * t_rho[..., 2] / ell)
+    return fuzzy.centred(th1, th0)
+
+
+@dataclass
+class _PairGeometry:
+    """Geometry of pairs ``(I, J)``; see the module docstring. Arrays of shape (P,)."""
+
+    theta2: np.ndarray  # θ_J aligned to θ_I (within ±π/2) [rad]
+    phi: np.ndarray  # k-weighted mean orientation [rad]
+    w1: np.ndarray  # weight of I, k_I / (k_I + k_J)
+    origin: np.ndarray  # (P, 2) centre of the overlap on the mean line [m]
+    off1: np.ndarray  # offset of line I along n at the origin [m]
+    off2: np.ndarray  # offset of line J [m]
+    sep: np.ndarray  # max distance between the lines at the ends of the overlap [m]
+    gap: np.ndarray  # gap between the projections (negative: overlap length) [m]
+
+
+def _pair_geometry(segs: FuzzySegments, I: np.ndarray, J: np.ndarray,
+                   laser_dominates: bool = False) -> _PairGeometry:
+    th1, th2 = segs.theta[I], segs.theta[J]
+    r1, r2 = segs.rho[I], segs.rho[J]
+    d = fuzzy.wrap_angle(th2 - th1)
+    flip = np.abs(d) > 0.5 * np.pi
+    d = np.where(flip, fuzzy.wrap_angle(d + np.pi), d)
+    theta2 = th1 + d
+    r2 = np.where(flip, -r2, r2)
+    k1, k2 = segs.k[I].astype(float), segs.k[J].astype(float)
+    w1 = k1 / np.maximum(k1 + k2, 1e-12)
+    if laser_dominates:  # laser part with a sonar-only part: the laser part's line alone
+        li, lj = segs.source[I] == LASER, segs.source[J] == LASER
+        w1 = np.where(li & ~lj, 1.0, np.where(lj & ~li, 0.0, w1))
+    phi = th1 + (1.0 - w1) * d
+    n = np.stack([np.cos(phi), np.sin(phi)], axis=-1)
+    u = np.stack([-n[:, 1], n[:, 0]], axis=-1)
+    s1 = np.stack([(segs.start[I] * u).sum(1), (segs.end[I] * u).sum(1)], axis=-1)
+    s2 = np.stack([(segs.start[J] * u).sum(1), (segs.end[J] * u).sum(1)], axis=-1)
+    lo = np.maximum(s1.min(1), s2.min(1))
+    hi = np.minimum(s1.max(1), s2.max(1))
+    sc = 0.5 * (lo + hi)
+    mid = 0.25 * (segs.start[I] + segs.end[I] + segs.start[J] + segs.end[J])
+    origin = mid + (sc - (mid * u).sum(1))[:, None] * u
+
+    def offset(rho: np.ndarray, th: np.ndarray, s: np.ndarray | float) -> np.ndarray:
+        # point origin + s·u + t·n on the line x cos th + y sin th = rho, solved for t
+        return (rho - (origin[:, 0] * np.cos(th) + origin[:, 1] * np.sin(th))
+                - s * np.sin(th - phi)) / np.cos(th - phi)
+
+    off1, off2 = offset(r1, th1, 0.0), offset(r2, theta2, 0.0)
+    half = 0.5 * np.abs(hi - lo)
+    sep = np.maximum(np.abs(offset(r1, th1, half) - offset(r2, theta2, half)),
+                     np.abs(offset(r1, th1, -half) - offset(r2, theta2, -half)))
+    return _PairGeometry(theta2, phi, w1, origin, off1, off2, sep, lo - hi)
+
+
+def _match_scores(segs: FuzzySegments, I: np.ndarray, J: np.ndarray, config: FusionConfig
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Collinearity mask and score ``M_θ · M_ρ`` for the pairs ``(I, J)``."""
+    g = _pair_geometry(segs, I, J, config.laser_dominates)
+    m_th = fuzzy.angular_matching_degree(segs.theta[I], segs.t_theta[I], g.theta2,
+                                         segs.t_theta[J])
+    m_rho = fuzzy.matching_degree(fuzzy.shift(segs.t_rho[I], g.off1),
+                                  fuzzy.shift(segs.t_rho[J], g.off2))
+    ok = (m_th > config.eps_theta) & (m_rho > config.eps_rho) & (g.gap <= config.gap)
+    return ok, m_th * m_rho
+
+
+def _candidates(segs: FuzzySegments, config: FusionConfig,
+                active: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs i < j that can be collinear by a cheap bound (orientation, distance).
+
+    With ``active`` only pairs with at least one active segment are returned.
+    """
+    n = len(segs)
+    if n < 2:
+        e = np.zeros(0, dtype=np.int64)
+        return e, e
+    I, J = np.triu_indices(n, 1)
+    if active is not None:
+        keep = active[I] | active[J]
+        I, J = I[keep], J[keep]
+    d = np.abs(fuzzy.wrap_angle(segs.theta[J] - segs.theta[I]))
+    d = np.minimum(d, np.pi - d)  # undirected lines
+    reach = np.minimum(segs.t_theta[I, 3] + segs.t_theta[J, 3], np.radians(config.max_angle_deg))
+    keep = d < reach
+    I, J = I[keep], J[keep]
+    # endpoints' bounding boxes within gap + offset supports
+    lo1 = np.minimum(segs.start[I], segs.end[I])
+    hi1 = np.maximum(segs.start[I], segs.end[I])
+    lo2 = np.minimum(segs.start[J], segs.end[J])
+    hi2 = np.maximum(segs.start[J], segs.end[J])
+    slack = (config.gap + segs.t_rho[I, 3] + segs.t_rho[J, 3])[:, None]
+    keep = np.all((lo1 <= hi2 + slack) & (lo2 <= hi1 + slack), axis=1)
+    return I[keep], J[keep]
+
+
+def _scored_pairs(segs: FuzzySegments, config: FusionConfig,
+                  active: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    I, J = _candidates(segs, config, active)
+    if len(I) == 0:
+        return np.zeros((0, 2), dtype=np.int64), np.zeros(0)
+    ok, score = _match_scores(segs, I, J, config)
+    return np.stack([I[ok], J[ok]], axis=-1), score[ok]
+
+
+# ---------------------------------------------------------------------------- public API
+
+def collinear_pairs(segs: FuzzySegments, config: FusionConfig) -> np.ndarray:
+    """Index pairs ``(i, j)``, ``i < j``, of collinear segments (SPEC §4), shape (P, 2).
+
+    Collinear: ``M(θi+tθi, θj+tθj) > eps_theta``, ``M(ρi+tρi, ρj+tρj) > eps_rho`` with the
+    offsets compared at the overlap, and projections overlapping or within ``gap`` [m].
+    """
+    return _scored_pairs(segs, config)[0]
+
+
+def _fuse_pairs(segs: FuzzySegments, I: np.ndarray, J: np.ndarray, config: FusionConfig,
+                k_cap: int | None = None) -> FuzzySegments:
+    """Fuse the pairs ``(I[p], J[p])`` into one segment each (eq. 11-12), vectorised."""
+    k_cap = config.k_cap if k_cap is None else k_cap
+    g = _pair_geometry(segs, I, J, config.laser_dominates)
+    w1 = g.w1
+    w2 = 1.0 - w1
+    n = np.stack([np.cos(g.phi), np.sin(g.phi)], axis=-1)
+    point = g.origin + (w1 * g.off1 + w2 * g.off2)[:, None] * n
+    rho = (point * n).sum(1)
+    # endpoints: extreme projections of the four endpoints on the new line
+    u = np.stack([-n[:, 1], n[:, 0]], axis=-1)
+    pts = np.stack([segs.start[I], segs.end[I], segs.start[J], segs.end[J]], axis=1)  # (P,4,2)
+    s = (pts * u[:, None, :]).sum(2)
+    if config.laser_dominates:
+        # a laser-backed part with a sonar-only one: the ends come from the laser part
+        li, lj = segs.source[I] == LASER, segs.source[J] == LASER
+        use = np.stack([~lj | li, ~lj | li, ~li | lj, ~li | lj], axis=1)
+        lo = np.where(use, s, np.inf).min(1)
+        hi = np.where(use, s, -np.inf).max(1)
+    else:
+        lo, hi = s.min(1), s.max(1)
+    base = point - (point * u).sum(1)[:, None] * u  # foot of the normal from the origin
+    start = base + lo[:, None] * u
+    end = base + hi[:, None] * u
+    flip = rho < 0
+    theta = fuzzy.wrap_angle(np.where(flip, g.phi + np.pi, g.phi))
+    rho = np.abs(rho)
+    k1, k2 = segs.k[I], segs.k[J]
+    # each part's set re-centred on the fused line is widened by its distance from it
+    # (w2·sep for part 1, w1·sep for part 2); their k-weighted mean adds 2·w1·w2·sep
+    widen = config.widen_gain * 2.0 * w1 * w2 * g.sep
+    t_rho = (w1[:, None] * segs.t_rho[I] + w2[:, None] * segs.t_rho[J]
+             + fuzzy.centred(widen, widen))
+    length = hi - lo
+    t_theta = theta_from_rho(t_rho, length)
+    source = np.where((segs.source[I] == LASER) | (segs.source[J] == LASER), LASER, SONAR)
+    return FuzzySegments(rho, theta, t_rho, t_theta, start, end,
+                         np.minimum(k1 + k2, k_cap).astype(segs.k.dtype),
+                         source.astype(segs.source.dtype),
+                         np.minimum(segs.oldest_ns[I], segs.oldest_ns[J]))
+
+
+def fuse_pair(segs: FuzzySegments, i: int, j: int, config: FusionConfig) -> FuzzySegments:
+    """Fuse segments ``i`` and ``j`` of ``segs`` into one fuzzy segment (eq. 11-12).
+
+    ``θ``: k-weighted circular mean; ``ρ``: k-weighted mean of the offsets measured at the
+    overlap; endpoints: extreme projections of the four endpoints; ``k = min(k1+k2, k_cap)``;
+    ``tρ``: k-weighted mean of ``tρ1, tρ2`` ⊕ ``widen_gain × 2·w1·w2·d`` (``w = k / (k1+k2)``)
+    where ``d`` [m] is the largest distance between the two lines at the ends of their
+    overlap: the k-weighted mean of each part's set re-centred on the fused line and widened
+    by its distance from it, so that it keeps covering both parts. With a k cap this acts as
+    a moving average, so repeated fusion converges (the widening does not pile up).
+    ``tθ`` by eq. 4.
+    """
+    if not (0 <= i < len(segs) and 0 <= j < len(segs)) or i == j:
+        raise FuzzysegError(f"fuse_pair: bad indices {i}, {j} for {len(segs)} segments")
+    return _fuse_pairs(segs, np.array([i]), np.array([j]), config)
+
+
+def _fuse_all_tracked(segs: FuzzySegments, config: FusionConfig,
+                      tags: dict[str, tuple[np.ndarray, str]] | None = None,
+                      active: np.ndarray | None = None, k_cap: int | None = None
+                      ) -> tuple[FuzzySegments, dict[str, np.ndarray]]:
+    """:func:`fuse_all`, carrying per-segment ``tags`` through the fusions.
+
+    ``tags`` maps a name to ``(values (n,), how)`` with ``how`` one of ``"max"``, ``"sum"``,
+    ``"or"``. With ``active`` (bool (n,)) only pairs touching an active segment are tried;
+    a fused segment is active in the next round.
+    """
+    tags = dict(tags or {})
+    vals = {name: np.asarray(v).copy() for name, (v, _) in tags.items()}
+    act = None if active is None else np.asarray(active, dtype=bool).copy()
+    for _ in range(max(len(segs), 1)):  # each round removes at least one segment
+        pairs, score = _scored_pairs(segs, config, act)
+        if len(pairs) == 0:
+            break
+        order = np.argsort(-score, kind="stable")
+        used = np.zeros(len(segs), dtype=bool)
+        pick_i, pick_j = [], []
+        for p in order:
+            i, j = pairs[p]
+            if not (used[i] or used[j]):
+                used[i] = used[j] = True
+                pick_i.append(i)
+                pick_j.append(j)
+        I, J = np.array(pick_i), np.array(pick_j)
+        fused = _fuse_pairs(segs, I, J, config, k_cap)
+        rest = ~used
+        segs = FuzzySegments.concat([segs.select(rest), fused])
+        for name, (_, how) in tags.items():
+            v = vals[name]
+            if how == "max":
+                new = np.maximum(v[I], v[J])
+            elif how == "sum":
+                new = v[I] + v[J]
+            else:
+                new = v[I] | v[J]
+            vals[name] = np.concatenate([v[rest], new])
+        if act is not None:
+            act = np.concatenate([act[rest], np.ones(len(I), dtype=bool)])
+    return segs, vals
+
+
+def fuse_all(segs: FuzzySegments, config: FusionConfig) -> FuzzySegments:
+    """Fuse collinear pairs until none is left; the best-matching pairs go first.
+
+    Each round fuses a set of disjoint pairs chosen greedily by ``M_θ · M_ρ``, so the
+    number of segments falls every round and the loop always ends.
+    """
+    return _fuse_all_tracked(segs, config)[0]
+
+
+def _dense_enough(segs: FuzzySegments, config: FusionConfig) -> np.ndarray:
+    """Segments whose readings lie on average at most ``max_spacing`` [m] apart."""
+    return segs.lengths <= config.max_spacing * np.maximum(segs.k - 1, 1)
+
+
+def _inverse_pose(pose: np.ndarray) -> np.ndarray:
+    x, y, yaw = (float(v) for v in pose)
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([-c * x - s * y, s * x - c * y, -yaw])
+
+
+# ---------------------------------------------------------------------------- local map
+
+class LocalMap:
+    """The local fuzzy segment map (SPEC §4), kept in the odometric frame ``odom``.
+
+    Each cycle the localizer calls :meth:`insert` with the new segments (in ``odom``) and
+    the odometer reading, then :meth:`observations` for the segments that received new
+    evidence, in ``base_link``.
+    """
+
+    def __init__(self, config: FusionConfig) -> None:
+        self.config = config
+        self._segs = FuzzySegments.empty()
+        self._fresh = np.zeros(0, dtype=bool)  # received new evidence since observations()
+        self._updated_at = np.zeros(0)  # odometer reading of the last new evidence [m]
+        self._odometer: float | None = None
+
+    @property
+    def segments(self) -> FuzzySegments:
+        """All kept segments, in ``odom``."""
+        return self._segs
+
+    def __len__(self) -> int:
+        return len(self._segs)
+
+    def insert(self, new: FuzzySegments, odom_travelled: float) -> None:
+        """Add ``new`` segments (frame ``odom``) and fuse them with what is kept.
+
+        ``odom_travelled`` [m] is the odometer: the total distance travelled by odometry
+        since the start (monotone; not the increment). Kept segments first get the
+        dead-reckoning growth ``t3(Δa)`` for the travel ``Δa`` since the previous call.
+        Every new segment, and every segment fused with one, is marked as new evidence.
+        """
+        cfg = self.config
+        now = float(odom_travelled)
+        delta = 0.0 if self._odometer is None else max(now - self._odometer, 0.0)
+        self._odometer = now if self._odometer is None else max(now, self._odometer)
+        kept = self._segs
+        if len(kept) and delta > 0:
+            grow = fuzzy.centred(cfg.inflate_core_per_m * delta, cfg.inflate_support_per_m * delta)
+            kept.t_rho = kept.t_rho + grow
+            kept.t_theta = theta_from_rho(kept.t_rho, kept.lengths)
+        new = new.select(_dense_enough(new, cfg))
+        segs = FuzzySegments.concat([kept, new])
+        fresh = np.concatenate([self._fresh, np.ones(len(new), dtype=bool)])
+        updated = np.concatenate([self._updated_at, np.full(len(new), now)])
+        active = np.concatenate([np.zeros(len(kept), dtype=bool), np.ones(len(new), dtype=bool)])
+        segs, vals = _fuse_all_tracked(segs, cfg, {"fresh": (fresh, "or"),
+                                                  "updated": (updated, "max")}, active=active)
+        fresh, updated = vals["fresh"], vals["updated"]
+        keep = ((now - updated <= cfg.max_travel) & (segs.t_rho[:, 3] <= cfg.max_t_rho)
+                & (segs.lengths >= cfg.min_length))
+        self._segs = segs.select(keep)
+        self._fresh = fresh[keep]
+        self._updated_at = updated[keep]
+
+    def observations(self, odom_pose: np.ndarray) -> FuzzySegments:
+        """Segments with new evidence since the last call, in ``base_link`` at ``odom_pose``.
+
+        ``odom_pose`` (3,) is the robot's pose (x, y, yaw) in ``odom``. Clears the marks.
+        """
+        out = transform_segments(self._segs.select(self._fresh), _inverse_pose(odom_pose))
+        self._fresh = np.zeros(len(self._segs), dtype=bool)
+        return out
+
+
+# ---------------------------------------------------------------------------- global map
+
+def line_map_to_segments(m: LineMap) -> FuzzySegments:
+    """A fuzzy :class:`LineMap` as :class:`FuzzySegments` (frame ``map``).
+
+    A plain map gets crisp lines (zero-width trapezoids) and ``k = 1``; ``glass`` and
+    ``dark`` segments count as sonar-only, ``wall`` as laser-backed.
+    """
+    n = len(m)
+    if m.is_fuzzy:
+        rho, theta = np.asarray(m.rho, float), np.asarray(m.theta, float)
+        t_rho, t_theta = np.asarray(m.t_rho, float), np.asarray(m.t_theta, float)
+        k = np.asarray(m.k, dtype=np.int64)
+    else:
+        from .geometry import line_from_endpoints
+        rho, theta = line_from_endpoints(m.starts, m.ends)
+        t_rho, t_theta = np.zeros((n, 4)), np.zeros((n, 4))
+        k = np.ones(n, dtype=np.int64)
+    source = np.where(m.materials == "wall", LASER, SONAR).astype(np.int8)
+    return FuzzySegments(rho, theta, t_rho, t_theta, m.starts.copy(), m.ends.copy(), k, source,
+                         np.zeros(n, dtype=np.int64))
+
+
+def segments_to_line_map(segs: FuzzySegments, frame_id: str = "map") -> LineMap:
+    """Fuzzy segments as a fuzzy :class:`LineMap`: ``wall`` if laser-backed, else ``glass``."""
+    mats = np.where(segs.source == LASER, "wall", "glass")
+    return LineMap(segs.start.copy(), segs.end.copy(), mats, frame_id, segs.rho.copy(),
+                   segs.theta.copy(), segs.t_rho.copy(), segs.t_theta.copy(),
+                   segs.k.astype(np.int64))
+
+
+def _interp_poses(track, stamps_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Poses of ``track`` at ``stamps_ns`` (linear, yaw unwrapped) and an in-range mask."""
+    t = np.asarray(track.stamps_ns, dtype=np.int64)
+    q = np.asarray(stamps_ns, dtype=np.int64)
+    tf = (t - t[0]).astype(float)
+    qf = (q - t[0]).astype(float)
+    yaw = np.unwrap(track.poses[:, 2])
+    out = np.stack([np.interp(qf, tf, track.poses[:, 0]), np.interp(qf, tf, track.poses[:, 1]),
+                    fuzzy.wrap_angle(np.interp(qf, tf, yaw))], axis=-1)
+    return out, (q >= t[0]) & (q <= t[-1])
+
+
+def build_global_map(log, poses, config: Config, sensors: tuple[str, ...] = ("laser", "sonar"),
+                     progress: Callable[[int, int], None] | None = None) -> LineMap:
+    """One fuzzy segment map of the whole log, in ``map`` (``fuzzyseg map``).
+
+    ``log`` is a :class:`records.Log`; ``poses`` a :class:`records.PoseTrack` of base_link in
+    ``map`` (ground truth, odometry or an estimate). Every extraction's segments are placed
+    with the pose interpolated at its stamp, widened by the placement trapezoid
+    (``place_core``, ``place_support``), and fused incrementally into the map. Kept at the
+    end: segments from ≥ ``global_min_obs`` extractions, ≥ ``global_min_k`` readings and
+    ≥ ``global_min_length`` long. Materials: ``wall`` laser-backed, ``glass`` sonar only.
+    """
+    from .segments import segments_from_log
+
+    if poses is None or len(poses) < 2:
+        raise FuzzysegError("map: the chosen pose track has fewer than two poses")
+    cfg = config.fusion
+    n_total = 0
+
+    def extracting(done: int, total: int) -> None:
+        if progress is not None:
+            progress(done, 2 * total)
+
+    stamps, laser, sonar = segments_from_log(log, config, sensors=sensors, progress=extracting)
+    n_total = len(stamps)
+    pose_at, inside = _interp_poses(poses, stamps)
+    place_t = fuzzy.centred(cfg.place_core, cfg.place_support)
+    m = FuzzySegments.empty()
+    obs = np.zeros(0, dtype=np.int64)
+    for i in range(n_total):
+        segs = FuzzySegments.concat([laser[i], sonar[i]])
+        segs = segs.select(_dense_enough(segs, cfg))
+        if len(segs) and inside[i]:
+            placed = transform_segments(segs, pose_at[i])
+            placed.t_rho = placed.t_rho + place_t
+            placed.t_theta = theta_from_rho(placed.t_rho, placed.lengths)
+            both = FuzzySegments.concat([m, placed])
+            active = np.concatenate([np.zeros(len(m), bool), np.ones(len(placed), bool)])
+            cnt = np.concatenate([obs, np.ones(len(placed), dtype=np.int64)])
+            m, vals = _fuse_all_tracked(both, cfg, {"obs": (cnt, "sum")}, active=active,
+                                        k_cap=cfg.global_k_cap)
+            obs = vals["obs"]
+        if progress is not None:
+            progress(n_total + i + 1, 2 * n_total)
+    keep = ((obs >= cfg.global_min_obs) & (m.k >= cfg.global_min_k)
+            & (m.lengths >= cfg.global_min_length))
+    m = m.select(keep)
+    if len(m) == 0:
+        raise FuzzysegError("map: no segment has enough support (try other sensors or poses)")
+    return segments_to_line_map(m, poses.frame_id or "map")

@@ -1,0 +1,214 @@
+"""The 2½-D fuzzy possibility grid (SPEC §5 "Belief").
+
+Each cell ``(row, col)`` covers ``[x0 + col·s, x0 + (col+1)·s) × [y0 + row·s, ...)`` in
+``map`` (``origin = (x0, y0)``, ``s = cell_size``) and holds:
+
+* ``height`` h ∈ [0, 1]: the possibility of the robot being in the cell with a heading
+  inside the cell's heading trapezoid;
+* one **symmetric** heading trapezoid on the circle: centre ``heading`` [rad] and core /
+  support half-widths ``core`` ≤ ``support`` [rad]. ``core ≥ π`` means every heading is
+  fully possible (total ignorance about the heading);
+* ``bias`` b ∈ [0, 1]: the possibility of every other heading at that cell;
+* ``offset_x``, ``offset_y``: where in the cell the mass sits [cells], carried by predict.
+
+The possibility of a full pose is read as ``π(x, y, θ) = max(b, h·μ_T(θ))`` where μ_T is
+the cell's heading trapezoid. Asymmetric envelopes (from intersections) are stored as the
+smallest symmetric trapezoid containing them, so a stored set never rules a heading out
+that the exact set allows.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..config import GridConfig
+from ..errors import FuzzysegError
+from ..io.linemap import LineMap
+
+FULL = math.pi  # half-width that means "every heading"
+
+
+@dataclass
+class PossibilityGrid:
+    """The belief: float32 arrays of shape (rows, cols); see the module docstring."""
+
+    cell_size: float
+    origin: tuple[float, float]
+    height: np.ndarray
+    heading: np.ndarray
+    core: np.ndarray
+    support: np.ndarray
+    bias: np.ndarray
+    offset_x: np.ndarray | None = None
+    offset_y: np.ndarray | None = None
+    blur_debt: float = 0.0
+
+    def __post_init__(self) -> None:
+        # Sub-cell position of each cell's mass [cells, in -0.5..0.5] relative to the cell
+        # centre, so that motion moves mass by the exact increment rather than by whole
+        # cells (rounding every increment to the grid would lose a systematic share of it).
+        if self.offset_x is None:
+            self.offset_x = np.zeros(self.height.shape, np.float32)
+        if self.offset_y is None:
+            self.offset_y = np.zeros(self.height.shape, np.float32)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.height.shape
+
+    @staticmethod
+    def ignorance(line_map: LineMap, config: GridConfig) -> PossibilityGrid:
+        """Total ignorance over the map bounds plus ``config.margin``: h = 1, any heading."""
+        if config.cell_size <= 0:
+            raise FuzzysegError("grid.cell_size must be positive")
+        x0, y0, x1, y1 = line_map.bounds(config.margin)
+        s = float(config.cell_size)
+        cols, rows = max(1, math.ceil((x1 - x0) / s)), max(1, math.ceil((y1 - y0) / s))
+        if rows * cols > 20_000_000:
+            raise FuzzysegError(f"grid of {rows} x {cols} cells is too large; raise grid.cell_size")
+        shape = (rows, cols)
+        return PossibilityGrid(s, (x0, y0), np.ones(shape, np.float32), np.zeros(shape, np.float32),
+                               np.full(shape, FULL, np.float32), np.full(shape, FULL, np.float32),
+                               np.zeros(shape, np.float32))
+
+    def copy(self) -> PossibilityGrid:
+        return replace(self, height=self.height.copy(), heading=self.heading.copy(),
+                       core=self.core.copy(), support=self.support.copy(), bias=self.bias.copy(),
+                       offset_x=self.offset_x.copy(), offset_y=self.offset_y.copy())
+
+    def cell_centres(self) -> tuple[np.ndarray, np.ndarray]:
+        """x (cols,) and y (rows,) of the cell centres in ``map`` [m]."""
+        rows, cols = self.shape
+        xs = self.origin[0] + (np.arange(cols) + 0.5) * self.cell_size
+        ys = self.origin[1] + (np.arange(rows) + 0.5) * self.cell_size
+        return xs, ys
+
+    def cell_of(self, x: float, y: float) -> tuple[int, int]:
+        """(row, col) of the cell holding the point (x, y) [m] (may be outside the grid)."""
+        return (int(math.floor((y - self.origin[1]) / self.cell_size)),
+                int(math.floor((x - self.origin[0]) / self.cell_size)))
+
+    def possibility(self, x: float, y: float, theta: float) -> float:
+        """π(x, y, θ) = max(b, h·μ_T(θ)) of one pose; 0 outside the grid."""
+        r, c = self.cell_of(x, y)
+        rows, cols = self.shape
+        if not (0 <= r < rows and 0 <= c < cols):
+            return 0.0
+        return float(max(self.bias[r, c], self.height[r, c] * heading_membership(
+            float(self.heading[r, c]), float(self.core[r, c]), float(self.support[r, c]), theta)))
+
+
+def heading_membership(centre: float, core: float, support: float, theta: float) -> float:
+    """μ of heading ``theta`` in the symmetric circular trapezoid (centre, core, support) [rad]."""
+    if core >= FULL:
+        return 1.0
+    d = abs((theta - centre + math.pi) % (2 * math.pi) - math.pi)
+    if d <= core:
+        return 1.0
+    if d >= support:
+        return 0.0
+    return (support - d) / max(support - core, 1e-12)
+
+
+# ------------------------------------------------------------------ scalar kernels (numba)
+# Shared by predict, observe and update. Trapezoids are symmetric (centre, core, support).
+
+def _jit(fn):  # noqa: ANN001, ANN202
+    from numba import njit
+    return njit(cache=True, inline="always")(fn)
+
+
+@_jit
+def wrap(a: float) -> float:
+    """Angle wrapped into [-π, π)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@_jit
+def trap_mu(centre: float, core: float, support: float, theta: float) -> float:
+    """μ of ``theta`` in the symmetric circular trapezoid (centre, core, support)."""
+    if core >= FULL:
+        return 1.0
+    d = abs(wrap(theta - centre))
+    if d <= core:
+        return 1.0
+    if d >= support:
+        return 0.0
+    return (support - d) / max(support - core, 1e-12)
+
+
+@_jit
+def trap_union(h1: float, c1: float, k1: float, s1: float,
+               h2: float, c2: float, k2: float, s2: float
+               ) -> tuple[float, float, float, float, float]:
+    """One trapezoid for the union of two hypotheses ``h·T``: returns ``(h, c, k, s, dropped)``.
+
+    Overlapping heading sets → their symmetric envelope at the higher height, nothing
+    dropped. Disjoint sets → the higher one, and ``dropped`` = the lower height, which the
+    caller must keep as a floor for every heading of the cell (its bias) so that the
+    union never rules out a heading the lower hypothesis allowed.
+    """
+    if h2 <= 0.0:
+        return h1, c1, k1, s1, 0.0
+    if h1 <= 0.0:
+        return h2, c2, k2, s2, 0.0
+    h = max(h1, h2)
+    if k1 >= FULL or k2 >= FULL:
+        return h, c1, FULL, FULL, 0.0
+    d = wrap(c2 - c1)
+    if abs(d) >= s1 + s2:
+        if h1 >= h2:
+            return h1, c1, k1, s1, h2
+        return h2, c2, k2, s2, h1
+    lo_s, hi_s = min(-s1, d - s2), max(s1, d + s2)
+    lo_k, hi_k = min(-k1, d - k2), max(k1, d + k2)
+    m = 0.5 * (lo_k + hi_k)
+    k = 0.5 * (hi_k - lo_k)
+    s = max(m - lo_s, hi_s - m)
+    if k >= FULL:
+        return h, c1, FULL, FULL, 0.0
+    return h, wrap(c1 + m), k, min(max(s, k), FULL), 0.0
+
+
+@_jit
+def trap_intersect(c1: float, k1: float, s1: float,
+                   c2: float, k2: float, s2: float) -> tuple[float, float, float, float]:
+    """Outer envelope of min(μ1, μ2) (see ``fuzzy.intersect_envelope``), symmetrised.
+
+    Returns ``(H, centre, core, support)``: H the height of the intersection (0 if disjoint).
+    """
+    if k1 >= FULL:
+        return 1.0, c2, k2, s2
+    if k2 >= FULL:
+        return 1.0, c1, k1, s1
+    d = wrap(c2 - c1)
+    # x = (-s1, -k1, k1, s1), y = (d - s2, d - k2, d + k2, d + s2)
+    ya, yb, yc, yd = d - s2, d - k2, d + k2, d + s2
+    if -s1 > ya or (-s1 == ya and -k1 >= yb):
+        a, b = -s1, -k1
+    else:
+        a, b = ya, yb
+    if s1 < yd or (s1 == yd and k1 <= yc):
+        c, e = k1, s1
+    else:
+        c, e = yc, yd
+    if max(-k1, yb) <= min(k1, yc):
+        h = 1.0
+    elif k1 < yb:  # core of x left of core of y: x falls (k1, s1), y rises (ya, yb)
+        gap = s1 - ya
+        h = gap / max((s1 - k1) + (yb - ya), 1e-12) if gap > 0 else 0.0
+    else:  # y falls (yc, yd), x rises (-s1, -k1)
+        gap = yd + s1
+        h = gap / max((yd - yc) + (s1 - k1), 1e-12) if gap > 0 else 0.0
+    h = min(h, 1.0)
+    if h <= 0.0:
+        return 0.0, c1, 0.0, 0.0
+    b = a + h * (b - a)
+    c = e - h * (e - c)
+    m = 0.5 * (b + c)
+    core = max(0.5 * (c - b), 0.0)
+    sup = max(m - a, e - m, core)
+    return h, wrap(c1 + m), core, min(sup, FULL)

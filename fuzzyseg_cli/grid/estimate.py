@@ -1,0 +1,114 @@
+"""Defuzzification (SPEC §5 "Output"): pose, reliability, convergence, uncertainty box.
+
+Never changes the belief.
+
+* Pose: centre of gravity (weights h) of the cells with ``h ≥ peak_threshold``; heading =
+  circular mean of their trapezoid centres (weights h).
+* Reliability = ``(max h − max b) · min(1, peak_area_ref / area of the peak cells)``: high
+  only when the highest region clearly beats the bias *and* is small.
+* Converged: reliability ≥ ``reliability_threshold`` and the peak cells fit in a
+  ``blob_size`` × ``blob_size`` square (two separated blobs do not).
+* Box: the x/y extent (cell edges, plus one cell) of the cells whose possibility
+  ``max(b, h)`` reaches ``box_threshold``, and the smallest heading interval holding
+  every heading whose possibility reaches it (the complement of the largest gap on the
+  circle; 2π if any cell's bias reaches it, or the heading sets cover the circle).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..config import GridConfig
+from .belief import FULL, PossibilityGrid
+
+_BINS = 720  # heading bins of the box's interval (0.5°)
+
+
+def heading_interval(centres: np.ndarray, half_widths: np.ndarray) -> tuple[float, float]:
+    """Smallest interval ``(lo, hi)`` [rad] on the circle holding every ``centre ± half_width``.
+
+    ``hi − lo = 2π`` when they cover the circle. ``lo`` in [-π, π), ``hi`` may exceed π.
+    """
+    if len(centres) == 0:
+        return -math.pi, math.pi
+    if np.any(half_widths >= FULL - 1e-6):
+        return -math.pi, math.pi
+    step = 2 * math.pi / _BINS
+    lo = np.floor((centres - half_widths + math.pi) / step).astype(np.int64)
+    hi = np.floor((centres + half_widths + math.pi) / step).astype(np.int64)
+    cover = np.zeros(_BINS + 1, np.int64)
+    lo_m, n_b = lo % _BINS, hi - lo + 1
+    full = n_b >= _BINS
+    if np.any(full):
+        return -math.pi, math.pi
+    end = lo_m + n_b
+    wraps = end > _BINS
+    np.add.at(cover, lo_m, 1)
+    np.add.at(cover, np.minimum(end, _BINS), -1)
+    np.add.at(cover, np.zeros(int(wraps.sum()), np.int64), 1)
+    np.add.at(cover, end[wraps] - _BINS, -1)
+    covered = np.cumsum(cover[:_BINS]) > 0
+    if covered.all():
+        return -math.pi, math.pi
+    # largest run of uncovered bins on the circle
+    free = ~covered
+    start0 = int(np.argmax(~free))  # a covered bin: rotate so the sequence starts covered
+    rolled = np.roll(free, -start0)
+    best_len, best_end, run = 0, 0, 0
+    for i, f in enumerate(rolled):
+        run = run + 1 if f else 0
+        if run > best_len:
+            best_len, best_end = run, i
+    gap_hi = (best_end + start0) % _BINS  # last free bin of the gap
+    first_cov = (gap_hi + 1) % _BINS
+    lo_a = -math.pi + first_cov * step
+    width = (_BINS - best_len) * step
+    return lo_a, lo_a + width
+
+
+def estimate(grid: PossibilityGrid, config: GridConfig
+             ) -> tuple[np.ndarray, float, bool, np.ndarray, np.ndarray, np.ndarray]:
+    """``(pose (3,), reliability, converged, box_x, box_y, box_theta (2,) each)`` in ``map``."""
+    h = grid.height
+    cs = grid.cell_size
+    xs, ys = grid.cell_centres()
+    hmax = float(h.max())
+    bmax = float(grid.bias.max())
+    peak = h >= config.peak_threshold * max(hmax, 1e-12)
+    rr, cc = np.nonzero(peak)
+    w = h[rr, cc].astype(float)
+    px, py = xs[cc], ys[rr]
+    x = float((w * px).sum() / w.sum())
+    y = float((w * py).sum() / w.sum())
+    th_c = grid.heading[rr, cc].astype(float)
+    vague = grid.core[rr, cc] >= FULL
+    if np.all(vague):
+        theta = 0.0
+    else:
+        wt = w * ~vague
+        theta = float(math.atan2((wt * np.sin(th_c)).sum(), (wt * np.cos(th_c)).sum()))
+    area = len(w) * cs * cs
+    reliability = max(0.0, hmax - bmax) * min(1.0, config.peak_area_ref / max(area, 1e-12))
+    compact = (px.max() - px.min() + cs <= config.blob_size + 1e-9
+               and py.max() - py.min() + cs <= config.blob_size + 1e-9)
+    converged = bool(reliability >= config.reliability_threshold and compact)
+    # box
+    thr = config.box_threshold
+    inbox = (h >= thr) | (grid.bias >= thr)
+    br, bc = np.nonzero(inbox)
+    box_x = np.array([xs[bc].min() - 1.5 * cs, xs[bc].max() + 1.5 * cs])  # one cell of slack
+    box_y = np.array([ys[br].min() - 1.5 * cs, ys[br].max() + 1.5 * cs])
+    if bmax >= thr:
+        box_t = (-math.pi, math.pi)
+    else:
+        hr, hc = np.nonzero(h >= thr)
+        hh = h[hr, hc].astype(float)
+        k = grid.core[hr, hc].astype(float)
+        s = grid.support[hr, hc].astype(float)
+        alpha = np.clip(thr / hh, 0.0, 1.0)
+        half = np.where(k >= FULL, FULL, s - alpha * (s - k))
+        box_t = heading_interval(grid.heading[hr, hc].astype(float), half)
+    return (np.array([x, y, theta]), float(min(reliability, 1.0)), converged, box_x, box_y,
+            np.array(box_t, float))

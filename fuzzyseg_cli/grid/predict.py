@@ -1,0 +1,157 @@
+"""The motion update G' = G ⊕ B (SPEC §5, eq. 13).
+
+For an odometry increment ``(Δx, Δy, Δθ)`` in the robot frame (``base_link`` at the start
+of the increment), every cell moves its height by the increment rotated by its own
+heading hypothesis: a cell whose heading trapezoid is wide is moved along every heading
+of its support (sampled finely enough that neighbouring samples land at most half a cell
+apart), each sample carrying ``h·μ_T(θ)``. Where several land in one cell the union rule
+applies (overlapping headings → envelope, else the higher). Each trapezoid is rotated by
+``Δθ``. Then the blur ``B``: a flat square grey-scale dilation of the heights (carrying the
+heading of the maximum) of radius ``blur_min + blur_per_m·distance``, rounded to cells and
+at least one cell, and a widening of every heading trapezoid by
+``heading_*_per_rad·|Δθ| + heading_per_m_deg·distance + heading_blur_min_deg``.
+
+Cells whose height does not exceed their bias carry no information beyond the bias and
+are not moved (they keep the height floor); the bias itself is left in place.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..config import GridConfig
+from .belief import FULL, PossibilityGrid, trap_mu, trap_union, wrap
+
+
+@njit(cache=True)
+def _shift(h, c, k, s, b, ox, oy, rows, cols, cs, dx, dy, dth, h_floor):  # noqa: ANN001, ANN202
+    oh = np.full((rows, cols), h_floor, np.float32)
+    oc = np.zeros((rows, cols), np.float32)
+    ok = np.full((rows, cols), FULL, np.float32)
+    os_ = np.full((rows, cols), FULL, np.float32)
+    nox = np.zeros((rows, cols), np.float32)
+    noy = np.zeros((rows, cols), np.float32)
+    ob = b.copy()
+    dist = math.hypot(dx, dy)
+    for r in range(rows):
+        for q in range(cols):
+            hq = h[r, q]
+            if hq <= b[r, q] or hq <= h_floor:
+                continue
+            cq, kq, sq = float(c[r, q]), float(k[r, q]), float(s[r, q])
+            width = FULL if kq >= FULL else sq
+            n = 1
+            if width * dist > 0.25 * cs:
+                n = int(math.ceil(2.0 * width * dist / (0.5 * cs))) + 1
+            nc = wrap(cq + dth)
+            for i in range(n):
+                th = cq if n == 1 else cq - width + 2.0 * width * i / (n - 1)
+                mu = trap_mu(cq, kq, sq, th)
+                val = hq * mu
+                if val <= h_floor:
+                    continue
+                ct, st = math.cos(th), math.sin(th)
+                # continuous target position [cells]: where the mass sits plus the increment
+                fx = q + ox[r, q] + (ct * dx - st * dy) / cs
+                fy = r + oy[r, q] + (st * dx + ct * dy) / cs
+                tc = int(math.floor(fx + 0.5))
+                tr = int(math.floor(fy + 0.5))
+                if tr < 0 or tr >= rows or tc < 0 or tc >= cols:
+                    continue
+                if oh[tr, tc] <= h_floor or (val > oh[tr, tc] and n == 1):
+                    if oh[tr, tc] > h_floor:
+                        d = abs(wrap(nc - oc[tr, tc]))
+                        if d >= sq + os_[tr, tc] and oh[tr, tc] > ob[tr, tc]:
+                            ob[tr, tc] = oh[tr, tc]
+                    oh[tr, tc], oc[tr, tc], ok[tr, tc], os_[tr, tc] = val, nc, kq, sq
+                    nox[tr, tc], noy[tr, tc] = fx - tc, fy - tr
+                else:
+                    keep = oh[tr, tc] >= val
+                    a1, a2, a3, a4, a5 = trap_union(oh[tr, tc], oc[tr, tc], ok[tr, tc],
+                                                    os_[tr, tc], val, nc, kq, sq)
+                    oh[tr, tc], oc[tr, tc], ok[tr, tc], os_[tr, tc] = a1, a2, a3, a4
+                    if not keep:
+                        nox[tr, tc], noy[tr, tc] = fx - tc, fy - tr
+                    if a5 > ob[tr, tc]:
+                        ob[tr, tc] = a5
+    return oh, oc, ok, os_, ob, nox, noy
+
+
+@njit(cache=True)
+def _dilate_1d(h, c, k, s, ox, oy, radius, axis):  # noqa: ANN001, ANN202
+    """Flat grey-scale dilation along one axis, carrying the maximum's heading set; a cell
+    that takes a neighbour's value takes its mass position too, clipped into the cell."""
+    rows, cols = h.shape
+    oh, oc, ok, os_ = h.copy(), c.copy(), k.copy(), s.copy()
+    nox, noy = ox.copy(), oy.copy()
+    if axis == 1:
+        for r in range(rows):
+            for q in range(cols):
+                best = q
+                for t in range(max(0, q - radius), min(cols, q + radius + 1)):
+                    if h[r, t] > h[r, best]:
+                        best = t
+                if best != q:
+                    oh[r, q], oc[r, q] = h[r, best], c[r, best]
+                    ok[r, q], os_[r, q] = k[r, best], s[r, best]
+                    nox[r, q] = min(max(best + ox[r, best] - q, -0.5), 0.5)
+                    noy[r, q] = oy[r, best]
+    else:
+        for r in range(rows):
+            for q in range(cols):
+                best = r
+                for t in range(max(0, r - radius), min(rows, r + radius + 1)):
+                    if h[t, q] > h[best, q]:
+                        best = t
+                if best != r:
+                    oh[r, q], oc[r, q] = h[best, q], c[best, q]
+                    ok[r, q], os_[r, q] = k[best, q], s[best, q]
+                    noy[r, q] = min(max(best + oy[best, q] - r, -0.5), 0.5)
+                    nox[r, q] = ox[best, q]
+    return oh, oc, ok, os_, nox, noy
+
+
+@njit(cache=True)
+def _widen(k, s, add_k, add_s):  # noqa: ANN001, ANN202
+    kf, sf = k.reshape(-1), s.reshape(-1)
+    for i in range(kf.size):
+        if kf[i] >= FULL:
+            continue
+        kk = kf[i] + add_k
+        ss = max(sf[i] + add_s, kk)
+        if kk >= FULL:
+            kk, ss = FULL, FULL
+        kf[i] = kk
+        sf[i] = min(ss, FULL)
+
+
+def predict(grid: PossibilityGrid, delta: np.ndarray, config: GridConfig) -> PossibilityGrid:
+    """The belief after the robot-frame odometry increment ``delta`` = (Δx [m], Δy [m], Δθ [rad]).
+
+    Returns a new grid. Where two moved hypotheses with disjoint headings land in one cell,
+    the lower one's height becomes that cell's bias (the union never rules a heading out).
+    The position blur ``blur_min + blur_per_m·distance`` is owed until it adds up to whole
+    cells, then applied as a dilation of that many cells, so that frequent small updates
+    do not blur more than the motion's uncertainty warrants.
+    """
+    dx, dy, dth = (float(v) for v in delta)
+    rows, cols = grid.shape
+    cs = grid.cell_size
+    h, c, k, s, bias, ox, oy = _shift(grid.height, grid.heading, grid.core, grid.support,
+                                      grid.bias, grid.offset_x, grid.offset_y, rows, cols, cs,
+                                      dx, dy, dth, float(config.height_floor))
+    dist = math.hypot(dx, dy)
+    debt = grid.blur_debt + config.blur_min + config.blur_per_m * dist
+    radius = int(debt / cs)
+    if radius >= 1:
+        debt -= radius * cs
+        for axis in (1, 0):
+            h, c, k, s, ox, oy = _dilate_1d(h, c, k, s, ox, oy, radius, axis)
+    turn = abs(dth)
+    base = math.radians(config.heading_blur_min_deg) + math.radians(config.heading_per_m_deg) * dist
+    _widen(k, s, config.heading_core_per_rad * turn + base,
+           config.heading_support_per_rad * turn + base)
+    return PossibilityGrid(cs, grid.origin, h, c, k, s, bias, ox, oy, debt)

@@ -1,0 +1,121 @@
+"""The product update G = G' ⊗ S(·|r) (SPEC §5, eq. 14), and when to apply it.
+
+Per cell, with the belief ``π = max(b, h·μ_T)`` and the observation
+``S = max(f, s·μ_S)`` (``f`` = the sensor model's floor), the product has three
+candidate parts that one trapezoid can hold:
+
+1. ``h·s·H`` with the outer envelope of ``T ∩ S`` (``H`` its height) — pose and heading match;
+2. ``h·f`` with ``T`` — the observation is not explained here;
+3. ``b·s`` with ``S`` — the heading was unknown (bias) and the observation matches.
+
+The higher of 1 and 2 becomes the new (height, trapezoid); part 3 widens it to the envelope
+when its heading set overlaps; what does not fit (and ``b·f``) goes into the bias, so
+nothing the exact product allows is ruled out. Then the grid is normalised so the
+highest cell is 1; the share the normalisation removed (``1 − max``, the conflict between
+the observation and the belief) is carried into the bias (times ``conflict_to_bias``).
+An observation that matches nothing therefore leaves the heights as they were and raises
+the bias: it never wipes the grid. ``bias_floor`` keeps every cell recoverable.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..config import GridConfig
+from .belief import FULL, PossibilityGrid, trap_intersect, trap_union, wrap
+from .observe import SensorModel
+
+
+@njit(cache=True)
+def _cell_product(hq, cq, kq, sq, bq, sh, sc, sk, ss_, low, f):  # noqa: ANN001, ANN202
+    """The product of one cell's belief with S(·|r) there: ``(h, c, k, s, b)``."""
+    fq = max(f, low)  # this cell's floor of S: headings of dropped hypotheses
+    H, ci, ki, si = trap_intersect(cq, kq, sq, sc, sk, ss_)
+    c1 = hq * sh * H
+    c2 = hq * fq
+    c3 = bq * sh
+    # c2 holds the cell's own heading set T ⊇ T ∩ S: when it is higher it covers part 1;
+    # when part 1 is higher, part 2 (the observation's floor on T) is the lower of two
+    # products that both keep T's headings and is absorbed into the trapezoid's height
+    # ordering rather than into the bias (the bias means "every heading").
+    if c1 >= c2:
+        hh, cc, kk, ss = c1, ci, ki, si
+    else:
+        hh, cc, kk, ss = c2, cq, kq, sq
+    rest = 0.0
+    # part 3 widens the trapezoid when its headings overlap and it is comparable;
+    # otherwise it goes into the bias
+    over = (kk >= FULL or sk >= FULL or abs(wrap(sc - cc)) < ss + ss_)
+    if over and c3 >= 0.5 * hh:
+        u0, u1, u2, u3, _ = trap_union(hh, cc, kk, ss, c3, sc, sk, ss_)
+        hh, cc, kk, ss = u0, u1, u2, u3
+    else:
+        rest = c3
+    return hh, cc, kk, ss, max(bq * fq, rest)
+
+
+@njit(cache=True)
+def _update(h, c, k, s, b, cells, oh, oc, ok, os_, low, f, h_floor, b_floor, conflict,
+            gate):  # noqa: ANN001, ANN202
+    n = h.size
+    mark = np.zeros(n, np.bool_)
+    for i in range(len(cells)):
+        mark[cells[i]] = True
+    # dry pass: the highest possibility after the product, before normalisation
+    m = 0.0
+    for q in range(n):
+        if not mark[q] and h[q] * f > m:
+            m = h[q] * f
+    for i in range(len(cells)):
+        q = cells[i]
+        hh, _, _, _, _ = _cell_product(h[q], c[q], k[q], s[q], b[q], oh[i], oc[i], ok[i],
+                                       os_[i], low[i], f)
+        if hh > m:
+            m = hh
+    if m < gate:
+        return m, False  # the observation contradicts the whole belief: an outlier
+    for q in range(n):
+        if not mark[q]:  # untouched cells: h·f, b·f
+            h[q] = h[q] * f
+            b[q] = b[q] * f
+    for i in range(len(cells)):
+        q = cells[i]
+        hh, cc, kk, ss, big = _cell_product(h[q], c[q], k[q], s[q], b[q], oh[i], oc[i], ok[i],
+                                            os_[i], low[i], f)
+        h[q], c[q], k[q], s[q], b[q] = hh, cc, kk, ss, big
+    if m <= 0.0:
+        m = 1.0
+    add = conflict * (1.0 - m)
+    inv = 1.0 / m
+    for q in range(n):
+        h[q] = max(min(h[q] * inv, 1.0), h_floor)
+        b[q] = max(min(max(b[q] * inv, add), 1.0), b_floor)
+    return m, True
+
+
+def update(grid: PossibilityGrid, model: SensorModel, config: GridConfig) -> tuple[float, bool]:
+    """Apply one observation to ``grid`` in place.
+
+    Returns ``(m, applied)``: the highest possibility after the product, before
+    normalisation, and whether the observation was applied. An observation whose product
+    peaks below ``outlier_gate`` everywhere contradicts the whole belief (a segment no map
+    segment explains where the robot may be, e.g. furniture missing from the map or a
+    badly fused segment) and is left out, like a beam AMCL's mixture model calls random.
+    """
+    m, applied = _update(grid.height.reshape(-1), grid.heading.reshape(-1),
+                         grid.core.reshape(-1), grid.support.reshape(-1), grid.bias.reshape(-1),
+                         model.cells, model.height, model.heading, model.core, model.support,
+                         model.low, float(model.floor), float(config.height_floor),
+                         float(config.bias_floor), float(config.conflict_to_bias),
+                         float(config.outlier_gate))
+    return float(m), bool(applied)
+
+
+def moved_enough(delta: np.ndarray, config: GridConfig) -> bool:
+    """True when the odometry ``delta`` (dx, dy, dθ) since the last update reaches
+    ``update_min_d`` [m] or ``update_min_a_deg`` (AMCL's update_min_d / update_min_a)."""
+    return bool(math.hypot(delta[0], delta[1]) >= config.update_min_d
+                or abs(delta[2]) >= math.radians(config.update_min_a_deg))

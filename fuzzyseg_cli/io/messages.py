@@ -1,0 +1,151 @@
+"""The ROS 2 type store: ROS 2 Humble's standard messages plus ``fuzzyseg_msgs``.
+
+fuzzyseg's own data travels in custom messages of a package ``fuzzyseg_msgs``
+(CONTRACT "Fuzzy segments", "Localization results"). Every MCAP file fuzzyseg writes
+embeds each channel's ``ros2msg`` definition (:func:`msgdef_text`), so readers need no
+ROS install; :func:`typestore_from_definitions` turns embedded definitions back into a
+type store for decoding.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
+
+from ..errors import FuzzysegError
+
+FUZZY_SEGMENT = "fuzzyseg_msgs/msg/FuzzySegment"
+FUZZY_SEGMENT_ARRAY = "fuzzyseg_msgs/msg/FuzzySegmentArray"
+LOCALIZATION_STATE = "fuzzyseg_msgs/msg/LocalizationState"
+
+#: The ``fuzzyseg_msgs`` definitions, exactly as CONTRACT states them.
+CUSTOM_MSGS: dict[str, str] = {
+    FUZZY_SEGMENT: """\
+float64 rho
+float64 theta
+float64[4] t_rho
+float64[4] t_theta
+geometry_msgs/Point start
+geometry_msgs/Point end
+uint32 k
+""",
+    FUZZY_SEGMENT_ARRAY: """\
+std_msgs/Header header
+fuzzyseg_msgs/FuzzySegment[] segments
+""",
+    LOCALIZATION_STATE: """\
+std_msgs/Header header
+float64 x
+float64 y
+float64 theta
+float64 reliability
+bool converged
+float64[2] box_x
+float64[2] box_y
+float64[2] box_theta
+""",
+}
+
+
+@functools.cache
+def typestore() -> Typestore:
+    """The shared type store: ROS 2 Humble standard types plus ``fuzzyseg_msgs``."""
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    types = {}
+    for name, text in CUSTOM_MSGS.items():
+        types.update(get_types_from_msg(text, name))
+    store.register(types)
+    return store
+
+
+@functools.cache
+def msgdef_text(typename: str) -> str:
+    """The ``ros2msg`` schema text of ``typename`` (with every dependency after ``MSG:`` lines).
+
+    This is the text MCAP files embed as a schema of encoding ``ros2msg``.
+    """
+    try:
+        text, _ = typestore().generate_msgdef(typename, ros_version=2)
+    except Exception as exc:  # rosbags raises TypesysError / KeyError for unknown types
+        raise FuzzysegError(f"unknown message type {typename!r} ({exc})") from None
+    return text
+
+
+def typestore_from_definitions(definitions: dict[str, str]) -> tuple[Typestore, list[str]]:
+    """A type store built from embedded ``ros2msg`` definitions (typename -> schema text).
+
+    Types whose definition is empty or cannot be parsed fall back to the ROS 2 Humble
+    definitions when Humble knows them. Returns the store and the type names that could be
+    decoded neither way.
+    """
+    store = get_typestore(Stores.EMPTY)
+    fallback = typestore()
+    unknown: list[str] = []
+    for name, text in definitions.items():
+        if name in store.fielddefs:
+            continue
+        try:
+            if not text.strip():
+                raise ValueError("empty definition")
+            store.register(get_types_from_msg(text, name))
+            continue
+        except Exception:  # noqa: BLE001 - any parse/conflict problem: try Humble below
+            pass
+        if name in fallback.fielddefs:
+            subdefs: dict[str, tuple[str, str]] = {}
+            fallback.gendefhash(name, subdefs, 2)
+            types = {}
+            for dep in [name, *subdefs]:
+                if dep not in store.fielddefs:
+                    types[dep] = fallback.fielddefs[dep]
+            try:
+                store.register(types)
+            except Exception:  # noqa: BLE001 - conflicting dependency definitions
+                unknown.append(name)
+        else:
+            unknown.append(name)
+    for name in definitions:
+        if name in unknown:
+            continue
+        try:  # generates the (de)serializers: fails when a dependency is missing
+            store.get_msgdef(name)
+        except Exception:  # noqa: BLE001
+            unknown.append(name)
+    return store, unknown
+
+
+_NUMPY_DTYPES = {
+    "bool": "bool", "byte": "uint8", "char": "uint8", "int8": "int8", "uint8": "uint8",
+    "int16": "int16", "uint16": "uint16", "int32": "int32", "uint32": "uint32",
+    "int64": "int64", "uint64": "uint64", "float32": "float32", "float64": "float64",
+}
+
+
+def _default(desc: tuple, store: Typestore) -> object:
+    kind, arg = int(desc[0]), desc[1]
+    if kind == 1:  # BASE
+        base = arg[0]
+        if base == "string":
+            return ""
+        return False if base == "bool" else 0.0 if base.startswith("float") else 0
+    if kind == 2:  # NAME
+        return new(arg, store=store)
+    sub, size = arg
+    if int(sub[0]) == 1 and sub[1][0] in _NUMPY_DTYPES:
+        return np.zeros(size if kind == 3 else 0, dtype=_NUMPY_DTYPES[sub[1][0]])
+    return [_default(sub, store) for _ in range(size if kind == 3 else 0)]
+
+
+def new(typename: str, store: Typestore | None = None, **fields: object) -> object:
+    """A message of ``typename`` with every field not given set to zero / empty."""
+    store = store or typestore()
+    _, fielddefs = store.fielddefs[typename]
+    values = {}
+    for name, desc in fielddefs:
+        values[name] = fields.pop(name) if name in fields else _default(desc, store)
+    if fields:
+        raise TypeError(f"{typename} has no fields {sorted(fields)}")
+    return store.types[typename](**values)

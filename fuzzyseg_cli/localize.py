@@ -1,0 +1,183 @@
+"""The localization loop (SPEC §5): segments → local map → fuzzy grid → estimates.
+
+One cycle per laser scan (at ``grid.cycle_rate`` when the log has no scans):
+
+1. odometry at the cycle's stamp (``/odom`` interpolated); sonar readings up to it go into
+   the :class:`~fuzzyseg_cli.segments.sonar.SonarRing`;
+2. laser segments of the scan (``base_link``, placed in ``odom``) and the ring's new sonar
+   segments are inserted into the :class:`~fuzzyseg_cli.fusion.LocalMap`;
+3. once the robot has moved ``update_min_d`` or turned ``update_min_a_deg`` since the last
+   update (and at the first cycle), the grid is predicted by the odometry increment since
+   then and every local-map segment with new evidence is applied (product update);
+4. the estimate of the grid, composed with the odometry increment not yet applied.
+
+Between updates the grid does not change; the reported pose is the last estimate moved by
+the pending odometry increment, and its box is moved and grown by it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from . import fusion
+from .config import Config
+from .errors import FuzzysegError
+from .geometry import compose, relative, wrap_angle
+from .grid.belief import PossibilityGrid
+from .grid.estimate import estimate
+from .grid.observe import Observer
+from .grid.predict import predict
+from .grid.update import moved_enough, update
+from .io.linemap import LineMap
+from .records import BeliefSnapshot, Estimates, LocalizationRun, Log
+from .segments.fit import FuzzySegments, transform_segments
+from .segments.laser import extract_laser_segments
+from .segments.sonar import SonarRing
+
+SENSORS = ("laser", "sonar")
+
+
+def interpolate_odometry(log: Log, stamps_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Odometric poses (N, 3) in ``odom`` and odometer readings (N,) [m] at ``stamps_ns``."""
+    od = log.odom
+    if len(od) == 0:
+        raise FuzzysegError("log has no odometry (/odom)")
+    t = (od.stamps_ns - od.stamps_ns[0]).astype(float)
+    q = (np.asarray(stamps_ns) - od.stamps_ns[0]).astype(float)
+    yaw = np.unwrap(od.poses[:, 2])
+    poses = np.stack([np.interp(q, t, od.poses[:, 0]), np.interp(q, t, od.poses[:, 1]),
+                      wrap_angle(np.interp(q, t, yaw))], axis=-1)
+    steps = np.hypot(np.diff(od.poses[:, 0]), np.diff(od.poses[:, 1]))
+    odometer = np.interp(q, t, np.concatenate([[0.0], np.cumsum(steps)]))
+    return poses, odometer
+
+
+def _moved_box(est: tuple, pending: np.ndarray) -> tuple:
+    """The estimate moved by the robot-frame increment ``pending`` not yet in the grid."""
+    pose, rel, conv, bx, by, bt = est
+    dist = math.hypot(pending[0], pending[1])
+    if dist == 0.0 and pending[2] == 0.0:
+        return est
+    moved = compose(pose, pending)
+    shift = moved[:2] - pose[:2]
+    half = 0.5 * (bt[1] - bt[0])
+    grow = dist * min(1.0, abs(math.sin(min(half, math.pi / 2)))) + 0.5 * dist * 0.1
+    bx = np.array([bx[0] + shift[0] - grow, bx[1] + shift[0] + grow])
+    by = np.array([by[0] + shift[1] - grow, by[1] + shift[1] + grow])
+    if bt[1] - bt[0] < 2 * math.pi - 1e-9:
+        lo = float(wrap_angle(bt[0] + pending[2]))
+        bt = np.array([lo, lo + (bt[1] - bt[0])])
+    return moved, rel, conv, bx, by, bt
+
+
+def localize(log: Log, line_map: LineMap, config: Config,
+             sensors: tuple[str, ...] = ("laser", "sonar"),
+             progress: Callable[[int, int], None] | None = None) -> LocalizationRun:
+    """Global localization of ``log`` in ``line_map`` (frame ``map``) from total ignorance.
+
+    ``sensors``: any of ``"laser"``, ``"sonar"``. Returns one :class:`Estimates` row per
+    cycle, a :class:`BeliefSnapshot` at most every ``grid.snapshot_period`` s, and
+    ``run_info`` (``cycles``, ``cpu_s``, ``wall_s``, ``log_start_ns``, ``log_end_ns``,
+    ``log_duration_s``, ms per cycle in the global and tracking phases, the config).
+    """
+    bad = [s for s in sensors if s not in SENSORS]
+    if bad or not sensors:
+        raise FuzzysegError(f"unknown sensors {bad or sensors!r} (known: {', '.join(SENSORS)})")
+    gcfg = config.grid
+    use_laser = "laser" in sensors and log.scans is not None and len(log.scans) > 0
+    use_sonar = "sonar" in sensors and log.sonar is not None and len(log.sonar) > 0
+    if not (use_laser or use_sonar):
+        raise FuzzysegError(f"log has no readings of the sensors {', '.join(sensors)}")
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    start_ns, end_ns = log.start_ns, log.end_ns
+    if log.scans is not None and len(log.scans):
+        stamps = np.asarray(log.scans.stamps_ns, dtype=np.int64)
+    else:
+        step = int(round(1e9 / gcfg.cycle_rate))
+        stamps = np.arange(start_ns, end_ns + 1, step, dtype=np.int64)
+    n = len(stamps)
+    odom, odometer = interpolate_odometry(log, stamps)
+
+    grid = PossibilityGrid.ignorance(line_map, gcfg)
+    observer = Observer(grid, line_map, gcfg,
+                        laser_range=log.scans.range_max if use_laser else None,
+                        sonar_range=log.sonar.max_range if use_sonar else None)
+    local_map = fusion.LocalMap(config.fusion)
+    ring = None
+    if use_sonar:
+        sn = log.sonar
+        ring = SonarRing(sn.mounts, sn.max_range, config.sonar)
+        s_odom, s_odometer = interpolate_odometry(log, sn.stamps_ns)
+        s_next = 0
+    if use_laser:
+        angles = log.scans.angles
+        mount = np.asarray(log.scans.mount, dtype=float)
+
+    poses = np.zeros((n, 3))
+    rel = np.zeros(n)
+    conv = np.zeros(n, dtype=bool)
+    box_x, box_y, box_t = np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2))
+    beliefs: list[BeliefSnapshot] = []
+    last_snap = None
+    ref = None  # odometric pose at the last grid update
+    est = None
+    cycle_cpu = np.zeros(n)
+    updates = 0
+    rejected = 0
+    for i in range(n):
+        c0 = time.process_time()
+        t = int(stamps[i])
+        pose_o = odom[i]
+        parts: list[FuzzySegments] = []
+        if use_laser:
+            segs = extract_laser_segments(log.scans.ranges[i], angles, mount, config.laser, t)
+            if len(segs):
+                parts.append(transform_segments(segs, pose_o))
+        if ring is not None:
+            while s_next < len(sn) and sn.stamps_ns[s_next] <= t:
+                ring.add(int(sn.stamps_ns[s_next]), int(sn.sensor[s_next]),
+                         float(sn.ranges[s_next]), s_odom[s_next], float(s_odometer[s_next]))
+                s_next += 1
+            sseg = ring.extract(float(odometer[i]), t)
+            if len(sseg):
+                parts.append(sseg)
+        local_map.insert(FuzzySegments.concat(parts), float(odometer[i]))
+        pending = np.zeros(3) if ref is None else relative(ref, pose_o)
+        if ref is None or moved_enough(pending, gcfg):
+            if ref is not None:
+                grid = predict(grid, pending, gcfg)
+            obs = local_map.observations(pose_o)
+            for j in range(len(obs)):
+                _, applied = update(grid, observer.model(obs, j), gcfg)
+                rejected += not applied
+            ref = pose_o.copy()
+            pending = np.zeros(3)
+            est = estimate(grid, gcfg)
+            updates += 1
+        out = _moved_box(est, pending)
+        poses[i], rel[i], conv[i], box_x[i], box_y[i], box_t[i] = out
+        if last_snap is None or t - last_snap >= gcfg.snapshot_period * 1e9:
+            beliefs.append(BeliefSnapshot(t, grid.height.copy(), grid.cell_size, grid.origin))
+            last_snap = t
+        cycle_cpu[i] = time.process_time() - c0
+        if progress is not None:
+            progress(i + 1, n)
+    cpu_s = time.process_time() - cpu0
+    wall_s = time.perf_counter() - wall0
+    first = int(np.argmax(conv)) if conv.any() else n
+    info = {f"config.{k}": v for k, v in config.flat().items()}
+    info.update({
+        "cycles": str(n), "updates": str(updates), "outliers": str(rejected),
+        "cpu_s": f"{cpu_s:.3f}",
+        "wall_s": f"{wall_s:.3f}", "log_start_ns": str(start_ns), "log_end_ns": str(end_ns),
+        "log_duration_s": f"{(end_ns - start_ns) * 1e-9:.3f}", "sensors": ",".join(sensors),
+        "ms_per_cycle_global": f"{1e3 * cycle_cpu[:first].mean():.3f}" if first > 0 else "nan",
+        "ms_per_cycle_tracking": f"{1e3 * cycle_cpu[first:].mean():.3f}" if first < n else "nan",
+    })
+    estimates = Estimates(stamps, poses, rel, conv, box_x, box_y, box_t)
+    name = log.metadata.get("fuzzyseg.sim", {}).get("world", "localization")
+    return LocalizationRun(name, estimates, log.ground_truth, line_map, beliefs, info)

@@ -1,0 +1,143 @@
+"""Fuzzy segments from one laser scan (SPEC §3.1), in ``base_link``.
+
+1. Drop invalid ranges; split the scan into runs where consecutive points are further
+   apart than the adaptive breakpoint distance of Borges & Aldon (2004),
+   ``D = r·sin(Δφ)/sin(λ − Δφ) + 3σ``: the gap a wall seen at incidence λ would leave
+   between beams ``Δφ`` apart (it grows with the range and the beam spacing, so dropped
+   beams widen it), plus the range noise.
+2. Iterative end-point fit of each run (``δmax``, ``N_min``); an end point further than
+   ``end_trim`` from its group's fitted line is dropped (the split point at a corner often
+   belongs to the next wall) and the group refitted.
+3. Eigenvector fit of each group, segments shorter than ``min_length`` dropped;
+   ``tρ = t1 ⊕ t3`` with ``t3`` for ``a = 0``: at extraction no odometry has been used
+   yet (the local map inflates segments with the distance travelled later).
+
+The per-scan loop runs in one numba kernel (cached on disk) so that a 181-beam scan
+takes a few microseconds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .. import fuzzy
+from ..config import LaserSegmentConfig
+from .fit import LASER, FuzzySegments, build_segments, fit_group, t1_trapezoids
+
+
+@njit(cache=True)
+def _scan_groups(xs: np.ndarray, ys: np.ndarray, r: np.ndarray, phi: np.ndarray,
+                 lam: float, sigma: float, delta_max: float, n_min: int,
+                 min_length: float, end_trim: float) -> tuple:
+    """Breakpoint split, iterative end-point fit and eigenvector fit of one scan.
+
+    ``xs``, ``ys`` (N,) the valid points in the output frame [m], ``r``, ``phi`` their
+    ranges [m] and beam angles [rad] (in scan order, either direction). Returns
+    ``(out, count)``: rows ``(ρ, θ, s, x0, y0, x1, y1, k)`` of the accepted segments.
+    """
+    n = len(xs)
+    out = np.empty((n // 2 + 1, 8))
+    count = 0
+    stack = np.empty((n + 1, 2), dtype=np.int64)
+    run_start = 0
+    n_min = max(n_min, 3)
+    for i in range(1, n + 1):
+        if i < n:
+            dphi = abs(phi[i] - phi[i - 1])
+            if dphi < lam:
+                d_max = r[i - 1] * np.sin(dphi) / np.sin(lam - dphi) + 3.0 * sigma
+                gap = np.hypot(xs[i] - xs[i - 1], ys[i] - ys[i - 1])
+                if gap <= d_max:
+                    continue
+        # the run [run_start, i - 1] is complete: iterative end-point fit
+        top = 0
+        stack[0, 0] = run_start
+        stack[0, 1] = i - 1
+        top = 1
+        while top > 0:
+            top -= 1
+            i0 = stack[top, 0]
+            i1 = stack[top, 1]
+            if i1 - i0 + 1 < n_min:
+                continue
+            px = xs[i0]
+            py = ys[i0]
+            dx = xs[i1] - px
+            dy = ys[i1] - py
+            norm = np.hypot(dx, dy)
+            j_best = 0
+            d_best = -1.0
+            for j in range(i0, i1 + 1):
+                if norm < 1e-12:
+                    d = np.hypot(xs[j] - px, ys[j] - py)
+                else:
+                    d = abs((xs[j] - px) * dy - (ys[j] - py) * dx) / norm
+                if d > d_best:
+                    d_best = d
+                    j_best = j
+            if d_best > delta_max and i0 < j_best < i1:
+                stack[top, 0] = j_best  # right part below, so the left part comes first
+                stack[top, 1] = i1
+                stack[top + 1, 0] = i0
+                stack[top + 1, 1] = j_best
+                top += 2
+                continue
+            rho, theta, s, x0, y0, x1, y1 = fit_group(xs, ys, i0, i1)
+            # drop end points off the group's line (the corner point of the next wall)
+            while i1 - i0 + 1 > n_min:
+                nx = np.cos(theta)
+                ny = np.sin(theta)
+                r0 = abs(xs[i0] * nx + ys[i0] * ny - rho)
+                r1 = abs(xs[i1] * nx + ys[i1] * ny - rho)
+                if max(r0, r1) <= end_trim:
+                    break
+                if r0 >= r1:
+                    i0 += 1
+                else:
+                    i1 -= 1
+                rho, theta, s, x0, y0, x1, y1 = fit_group(xs, ys, i0, i1)
+            if np.hypot(x1 - x0, y1 - y0) < min_length:
+                continue
+            out[count, 0] = rho
+            out[count, 1] = theta
+            out[count, 2] = s
+            out[count, 3] = x0
+            out[count, 4] = y0
+            out[count, 5] = x1
+            out[count, 6] = y1
+            out[count, 7] = i1 - i0 + 1
+            count += 1
+        run_start = i
+    return out, count
+
+
+def extract_laser_segments(ranges: np.ndarray, angles: np.ndarray, mount: np.ndarray,
+                           config: LaserSegmentConfig, stamp_ns: int = 0) -> FuzzySegments:
+    """Fuzzy segments of one scan, in ``base_link``.
+
+    ``ranges`` (B,) [m] (NaN / inf / ≤ 0 / ≥ ``config.range_max`` are invalid), ``angles``
+    (B,) [rad] in the laser frame, in scan order; ``mount`` (3,) the laser pose in
+    ``base_link``. Every segment gets ``oldest_ns = stamp_ns``.
+    """
+    r = np.asarray(ranges, dtype=float)
+    phi = np.asarray(angles, dtype=float)
+    ok = np.isfinite(r) & (r > 0.0) & (r < config.range_max)
+    r, phi = r[ok], phi[ok]
+    if len(r) < max(config.n_min, 3):
+        return FuzzySegments.empty()
+    mount = np.asarray(mount, dtype=float)
+    a = phi + mount[2]
+    xs = mount[0] + r * np.cos(a)
+    ys = mount[1] + r * np.sin(a)
+    out, count = _scan_groups(xs, ys, r, phi, np.deg2rad(config.breakpoint_lambda_deg),
+                              config.breakpoint_sigma, config.delta_max, config.n_min,
+                              config.min_length, config.end_trim)
+    if count == 0:
+        return FuzzySegments.empty()
+    out = out[:count]
+    k = out[:, 7].astype(np.int64)
+    t1 = t1_trapezoids(out[:, 2], k, config.rho_floor)
+    t3 = fuzzy.centred(config.k3 * 0.0, config.k4 * 0.0)  # a = 0 at extraction (eq. 7)
+    return build_segments(out[:, 0], out[:, 1], fuzzy.tsum(t1, t3), out[:, 3:5], out[:, 5:7],
+                          k, LASER, stamp_ns)

@@ -1,0 +1,177 @@
+"""Fuzzy segments from a ring of sonar transducers (SPEC §3.2), in the ``odom`` frame.
+
+A buffer of ``n`` transducers × ``m`` readings. Each valid reading (below the range
+threshold) becomes the point on the transducer's axis at the measured range, in the
+odometry frame, using the robot's odometric pose at that time, and overwrites that
+transducer's oldest cell. A side-looking transducer thus traces the wall it passes.
+
+Grouping walks each transducer's readings oldest first (a transducer's consecutive
+readings are consecutive cells; the walk does not run on from one transducer into the
+next, whose readings lie elsewhere): accept the next point when it is closer than
+``δmax`` to the last accepted one and, from the third point on, the step direction turns
+by less than ``ang``; more than ``gap`` outliers in a row, or the end of the readings,
+close the candidate (the direction test is against the candidate's chord by default, see
+:func:`group_readings`); it becomes a segment with at least ``min_points`` readings and
+``min_length`` and the walk goes on after its last point; a smaller candidate is
+dropped and the walk restarts at the point after the candidate's first.
+
+New evidence: every reading gets a sequence number. :meth:`SonarRing.extract` regroups
+all buffered readings each time (so a segment grows as the robot passes the wall) but
+returns only the segments that contain a reading added since the previous extraction.
+A segment made only of readings that were already there adds no evidence and is not
+returned again. A returned segment still counts all its readings in ``k``, old ones
+included: the local map caps ``k`` when it fuses, which bounds the double counting.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import fuzzy
+from ..config import SonarSegmentConfig
+from ..errors import FuzzysegError
+from .fit import SONAR, FuzzySegments, fuzzy_segment_from_points
+
+
+def group_readings(points: np.ndarray, delta_max: float, gap: int, ang: float,
+                   min_points: int, chord: bool = True) -> list[np.ndarray]:
+    """The grouping walk of SPEC §3.2 over ordered points (N, 2) [m] of one transducer.
+
+    ``delta_max`` [m], ``gap`` (max consecutive outliers), ``ang`` [rad]. Returns the
+    index arrays of the candidate sets with at least ``min_points`` points, in order.
+
+    The direction test, from the third point on: with ``chord=False`` (SPEC literally)
+    the step ``P_u → o_i`` must turn by less than ``ang`` from the step ``P_{u−1} → P_u``;
+    with ``chord=True`` the direction ``P_w → o_i`` must differ by less than ``ang`` from
+    the candidate's chord ``P_1 → P_u``, where ``P_w`` is the latest member at least
+    ``δmax`` before ``o_i`` (``P_1`` if none is). Steps of 0.1 m with a few cm of range
+    noise turn by ~20° at random, so the step test breaks a straight wall trace into
+    pieces; over a baseline of ``δmax`` the noise is a few degrees, the chord's direction
+    settles as the candidate grows, and a turn is still caught within ``δmax``.
+    """
+    pts = np.asarray(points, dtype=float)
+    n = len(pts)
+    groups: list[np.ndarray] = []
+    i = 0
+    while i < n - 1:
+        members = [i]
+        outliers = 0
+        prev_dir = 0.0
+        for j in range(i + 1, n):
+            u = pts[members[-1]]
+            dx, dy = pts[j, 0] - u[0], pts[j, 1] - u[1]
+            ok = dx * dx + dy * dy < delta_max * delta_max
+            direction = np.arctan2(dy, dx)
+            if ok and len(members) >= 2:
+                if chord:
+                    p1, w = pts[members[0]], members[0]
+                    for v in members[::-1]:  # latest member at least δmax behind o_j
+                        if (pts[j, 0] - pts[v, 0]) ** 2 + (pts[j, 1] - pts[v, 1]) ** 2 \
+                                >= delta_max * delta_max:
+                            w = v
+                            break
+                    direction = np.arctan2(pts[j, 1] - pts[w, 1], pts[j, 0] - pts[w, 0])
+                    prev_dir = np.arctan2(u[1] - p1[1], u[0] - p1[0])
+                turn = (direction - prev_dir + np.pi) % (2.0 * np.pi) - np.pi
+                ok = abs(turn) < ang
+            if ok:
+                members.append(j)
+                prev_dir = direction
+                outliers = 0
+            else:
+                outliers += 1
+                if outliers > gap:
+                    break
+        if len(members) >= min_points:
+            groups.append(np.array(members))
+            i = members[-1] + 1
+        else:
+            i += 1  # restart at i_next
+    return groups
+
+
+class SonarRing:
+    """The sonar ring buffer: ``n`` transducers × ``m`` readings, points in ``odom``."""
+
+    def __init__(self, mounts: np.ndarray, max_range: float, config: SonarSegmentConfig):
+        """``mounts`` (n, 3): transducer poses (x, y, yaw) in ``base_link`` [m, m, rad];
+        ``max_range`` [m]: a reading at or beyond it is "no echo"."""
+        self.mounts = np.asarray(mounts, dtype=float).reshape(-1, 3)
+        self.max_range = float(max_range)
+        self.config = config
+        if config.ang_test not in ("chord", "step"):
+            raise FuzzysegError(f"parameter sonar.ang_test: {config.ang_test!r} is neither "
+                                "'chord' nor 'step'")
+        n, m = len(self.mounts), max(int(config.buffer_size), 1)
+        self.points = np.zeros((n, m, 2))
+        self.ranges = np.zeros((n, m))
+        self.stamps_ns = np.zeros((n, m), dtype=np.int64)
+        self.travelled = np.zeros((n, m))
+        self.seq = np.full((n, m), -1, dtype=np.int64)  # -1: empty cell
+        self._next = np.zeros(n, dtype=np.int64)  # cell to overwrite next (the oldest)
+        self._count = 0  # readings added so far
+        self._seen = 0  # readings added before the previous extraction
+        self._robot = np.zeros(2)  # latest odometric robot position given to add()
+
+    def add(self, stamp_ns: int, sensor: int, rng: float, odom_pose: np.ndarray,
+            odom_travelled: float) -> None:
+        """Add one reading of transducer ``sensor``: ``rng`` [m] at ``stamp_ns``, with the
+        robot at ``odom_pose`` (x, y, yaw) in ``odom`` and ``odom_travelled`` [m] the
+        odometric distance travelled so far. Invalid or too long readings are ignored."""
+        if not 0 <= sensor < len(self.mounts):
+            raise IndexError(f"sonar transducer {sensor} out of range")
+        x, y, yaw = (float(v) for v in odom_pose)
+        self._robot = np.array([x, y])
+        limit = min(self.config.range_threshold, self.max_range)
+        if not (np.isfinite(rng) and 0.0 < rng < limit):
+            return
+        mx, my, myaw = self.mounts[sensor]
+        c, s = np.cos(yaw), np.sin(yaw)
+        sx, sy, a = x + c * mx - s * my, y + s * mx + c * my, yaw + myaw
+        cell = self._next[sensor]
+        self.points[sensor, cell] = (sx + rng * np.cos(a), sy + rng * np.sin(a))
+        self.ranges[sensor, cell] = rng
+        self.stamps_ns[sensor, cell] = stamp_ns
+        self.travelled[sensor, cell] = odom_travelled
+        self.seq[sensor, cell] = self._count
+        self._count += 1
+        self._next[sensor] = (cell + 1) % self.points.shape[1]
+
+    def extract(self, odom_travelled: float, stamp_ns: int) -> FuzzySegments:
+        """Segments in ``odom`` that contain a reading newer than the last extraction.
+
+        ``odom_travelled`` [m]: the odometric distance travelled now, for ``t3``.
+        ``tρ = t1 ⊕ t2 ⊕ t3``: ``t2`` from the mean range (eq. 6), ``t3`` from the distance
+        travelled since the oldest reading of the segment (eq. 7). ``stamp_ns`` is the
+        time of the extraction (not stored in the segments, which carry their oldest
+        reading's stamp). ``t1``'s offset error is taken as seen from the robot's latest
+        position (the segments are used in ``base_link``), not from the ``odom`` origin.
+        """
+        cfg = self.config
+        seen, self._seen = self._seen, self._count
+        m = self.points.shape[1]
+        out = []
+        for sensor in range(len(self.mounts)):
+            order = (self._next[sensor] + np.arange(m)) % m  # oldest first
+            order = order[self.seq[sensor, order] >= 0]
+            if len(order) < cfg.min_points or self.seq[sensor, order[-1]] < seen:
+                continue
+            pts = self.points[sensor, order]
+            for g in group_readings(pts, cfg.delta_max, cfg.gap, np.deg2rad(cfg.ang_deg),
+                                    cfg.min_points, cfg.ang_test == "chord"):
+                cells = order[g]
+                if self.seq[sensor, cells].max() < seen:
+                    continue  # nothing new since the last extraction
+                p = pts[g]
+                if np.ptp(p, axis=0).max() < 0.5 * cfg.min_length:
+                    continue  # cheap reject before the fit
+                d = float(self.ranges[sensor, cells].mean())
+                a = max(float(odom_travelled - self.travelled[sensor, cells].min()), 0.0)
+                t2 = fuzzy.centred(cfg.k1 * d, cfg.k2 * d)
+                t3 = fuzzy.centred(cfg.k3 * a, cfg.k4 * a)
+                seg = fuzzy_segment_from_points(p, fuzzy.tsum(t2, t3), cfg, SONAR,
+                                                int(self.stamps_ns[sensor, cells].min()),
+                                                origin=self._robot)
+                if seg.lengths[0] >= cfg.min_length:
+                    out.append(seg)
+        return FuzzySegments.concat(out)

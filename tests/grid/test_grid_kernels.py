@@ -1,0 +1,154 @@
+
+"""Behaviour of the fuzzy grid: predict, sensor model, update, estimate."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from fuzzyseg_cli.config import GridConfig
+from fuzzyseg_cli.grid.belief import FULL, PossibilityGrid
+from fuzzyseg_cli.grid.estimate import estimate
+from fuzzyseg_cli.grid.observe import Observer, SensorModel
+from fuzzyseg_cli.grid.predict import predict
+from fuzzyseg_cli.grid.update import moved_enough, update
+from fuzzyseg_cli.io.linemap import LineMap
+from fuzzyseg_cli.segments.fit import LASER, FuzzySegments
+
+BOX = LineMap(np.array([[0, 0], [6, 0], [6, 4], [0, 4]], float),
+              np.array([[6, 0], [6, 4], [0, 4], [0, 0]], float), np.array(["wall"] * 4))
+
+
+def _peak(grid: PossibilityGrid, x: float, y: float, theta: float, core: float = 0.02,
+          support: float = 0.05) -> tuple[int, int]:
+    grid.height[:] = 1e-6
+    grid.bias[:] = 1e-3
+    r, c = grid.cell_of(x, y)
+    grid.height[r, c] = 1.0
+    grid.heading[r, c] = theta
+    grid.core[r, c] = core
+    grid.support[r, c] = support
+    return r, c
+
+
+def _segment(rho: float, theta: float, half_len: float) -> FuzzySegments:
+    n = np.array([math.cos(theta), math.sin(theta)])
+    u = np.array([-n[1], n[0]])
+    foot = rho * n
+    tr = np.array([[-0.03, -0.015, 0.015, 0.03]])
+    tt = np.array([[-0.01, -0.005, 0.005, 0.01]])
+    return FuzzySegments(np.array([rho]), np.array([theta]), tr, tt, (foot - half_len * u)[None],
+                         (foot + half_len * u)[None], np.array([100]), np.array([LASER], np.int8),
+                         np.array([0]))
+
+
+def test_predict_moves_a_peak_along_its_heading_and_blurs() -> None:
+    cfg = GridConfig()
+    g = PossibilityGrid.ignorance(BOX, cfg)
+    _peak(g, 2.05, 2.05, math.pi / 2)  # facing +y
+    out = predict(g, np.array([0.5, 0.0, 0.1]), cfg)
+    r, c = np.unravel_index(np.argmax(out.height), out.shape)
+    xs, ys = out.cell_centres()
+    assert abs(xs[c] - 2.05) < 0.11 and abs(ys[r] - 2.55) < 0.11  # moved 0.5 m along +y
+    assert abs(out.heading[r, c] - (math.pi / 2 + 0.1)) < 1e-3  # heading rotated by Δθ
+    assert out.core[r, c] > 0.02 and out.support[r, c] > 0.05  # heading widened
+    assert (out.height >= 0.99).sum() >= 9  # dilated by at least one cell each way
+
+
+def test_predict_spreads_a_vague_heading_in_every_direction() -> None:
+    cfg = GridConfig()
+    g = PossibilityGrid.ignorance(BOX, cfg)
+    _peak(g, 3.05, 2.05, 0.0, core=FULL, support=FULL)
+    out = predict(g, np.array([0.5, 0.0, 0.0]), cfg)
+    for x, y in ((3.55, 2.05), (2.55, 2.05), (3.05, 2.55), (3.05, 1.55)):
+        assert out.possibility(x, y, 0.0) > 0.9
+
+
+def test_sensor_model_peaks_at_the_right_distance_and_heading() -> None:
+    cfg = GridConfig()
+    g = PossibilityGrid.ignorance(BOX, cfg)
+    ob = Observer(g, BOX, cfg)
+    # wall x = 6 seen 1.5 m straight ahead: robot at x = 4.5 facing +x (or any cell 1.5 m
+    # from some wall, with the matching heading)
+    sm = ob.model(_segment(1.5, 0.0, 0.5), 0)
+    xs, ys = g.cell_centres()
+    cols = g.shape[1]
+    x, y = xs[sm.cells % cols], ys[sm.cells // cols]
+    top = sm.height >= 0.99
+    near_x6 = top & (np.abs(x - 4.5) < 0.1) & (np.abs(y - 2.0) < 1.0)
+    assert near_x6.any()
+    k = np.nonzero(near_x6)[0][0]
+    assert abs(sm.heading[k]) < 0.02  # facing the wall: heading 0
+    # every top cell lies 1.5 m (± half a band) from some wall
+    d_walls = np.stack([x, 6.0 - x, y, 4.0 - y])
+    assert np.all(np.abs(d_walls[:, top] - 1.5).min(axis=0) < 0.25)
+
+
+def test_update_never_wipes_the_grid_and_raises_the_bias() -> None:
+    cfg = GridConfig()
+    g = PossibilityGrid.ignorance(BOX, cfg)
+    empty = np.zeros(0, np.float32)
+    nothing = SensorModel(np.zeros(0, np.int32), empty, empty, empty, empty, empty,
+                          cfg.obs_floor)
+    before = g.copy()
+    m, applied = update(g, nothing, cfg)  # explains nothing anywhere: an outlier, left out
+    assert not applied and m == pytest.approx(cfg.obs_floor)
+    assert np.array_equal(g.height, before.height) and np.array_equal(g.bias, before.bias)
+    no_gate = dataclasses.replace(cfg, outlier_gate=0.0)
+    for _ in range(50):
+        assert update(g, nothing, no_gate)[1]
+    assert g.height.max() == 1.0
+    assert g.bias.min() >= cfg.bias_floor
+    assert estimate(g, cfg)[2] is False
+
+
+def test_update_converges_on_consistent_observations() -> None:
+    cfg = GridConfig()
+    # the box with a short wall that breaks its symmetry
+    m = LineMap(np.vstack([BOX.starts, [[3.0, 4.0]]]), np.vstack([BOX.ends, [[3.0, 3.0]]]),
+                np.array(["wall"] * 5))
+    g = PossibilityGrid.ignorance(m, cfg)
+    ob = Observer(g, m, cfg)
+    # robot at (4.5, 1.0) facing +x: wall x=6 at 1.5 ahead, wall y=0 at 1.0 right,
+    # wall y=4 at 3.0 left
+    segs = FuzzySegments.concat([_segment(1.5, 0.0, 0.8), _segment(1.0, -math.pi / 2, 1.0),
+                                 _segment(3.0, math.pi / 2, 1.0)])
+    for i in range(len(segs)):
+        update(g, ob.model(segs, i), cfg)
+    # in the symmetric box alone (1.5, 3.0) facing -x would look the same: two blobs
+    assert estimate(g, cfg)[2] is False
+    # the short wall x=3 (y from 3 to 4) seen 1.5 m to the left-behind, as a segment
+    # facing -x in the robot frame, picks one of them
+    short = _segment(1.5, math.pi, 0.5)
+    short.start[:] = [[-1.5, 2.0]]
+    short.end[:] = [[-1.5, 3.0]]
+    update(g, ob.model(short, 0), cfg)
+    pose, rel, conv, bx, by, bt = estimate(g, cfg)
+    assert conv, rel
+    assert math.hypot(pose[0] - 4.5, pose[1] - 1.0) < 0.15
+    assert abs(pose[2]) < math.radians(3)
+    assert bx[0] <= 4.5 <= bx[1] and by[0] <= 1.0 <= by[1]
+
+
+def test_estimate_refuses_two_separated_blobs() -> None:
+    cfg = GridConfig()
+    g = PossibilityGrid.ignorance(BOX, cfg)
+    r1, c1 = _peak(g, 1.05, 1.05, 0.0)
+    r2, c2 = g.cell_of(4.05, 3.05)
+    g.height[r2, c2], g.heading[r2, c2] = 1.0, math.pi
+    g.core[r2, c2], g.support[r2, c2] = 0.02, 0.05
+    assert estimate(g, cfg)[2] is False
+    g.height[r2, c2] = 1e-6
+    pose, rel, conv, bx, by, bt = estimate(g, cfg)
+    assert conv and abs(pose[0] - 1.05) < 1e-6 and abs(pose[1] - 1.05) < 1e-6
+    assert bt[0] <= 0.0 <= bt[1] and bt[1] - bt[0] < 0.2
+
+
+def test_update_gate() -> None:
+    cfg = GridConfig()
+    assert not moved_enough(np.array([0.05, 0.0, 0.02]), cfg)
+    assert moved_enough(np.array([0.08, 0.08, 0.0]), cfg)
+    assert moved_enough(np.array([0.0, 0.0, math.radians(6)]), cfg)

@@ -1,0 +1,47 @@
+"""A short simulated run: global localization from total ignorance converges near the truth."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from fuzzyseg_cli.config import Config
+from fuzzyseg_cli.errors import FuzzysegError
+from fuzzyseg_cli.localize import localize
+from fuzzyseg_cli.sim.simulate import simulate
+from fuzzyseg_cli.sim.worlds import load_world
+
+
+@pytest.fixture(scope="module")
+def office_log():
+    world = load_world("office")
+    config = Config()
+    return world, simulate(world, dataclasses.replace(config.sim, duration=25.0, seed=0),
+                           world_name="office")
+
+
+def test_short_office_run_converges_near_the_truth(office_log) -> None:
+    world, log = office_log
+    run = localize(log, world, Config())
+    e = run.estimates
+    assert len(e) == len(log.scans)
+    assert e.converged.any()
+    first = int(np.argmax(e.converged))
+    assert (e.stamps_ns[first] - log.start_ns) * 1e-9 < 10.0
+    gt = log.ground_truth
+    t = (e.stamps_ns - gt.stamps_ns[0]).astype(float)
+    tg = (gt.stamps_ns - gt.stamps_ns[0]).astype(float)
+    err = np.hypot(e.poses[:, 0] - np.interp(t, tg, gt.poses[:, 0]),
+                   e.poses[:, 1] - np.interp(t, tg, gt.poses[:, 1]))
+    assert np.median(err[first:]) < 0.15
+    assert int(run.run_info["cycles"]) == len(e)
+    assert float(run.run_info["cpu_s"]) > 0
+    assert run.beliefs and run.beliefs[0].heights.shape[0] > 10
+
+
+def test_unknown_sensor_is_a_user_error(office_log) -> None:
+    world, log = office_log
+    with pytest.raises(FuzzysegError):
+        localize(log, world, Config(), sensors=("radar",))
