@@ -96,6 +96,8 @@ class LaserSegmentConfig:
     # --- breakpoint split (Borges & Aldon adaptive threshold): consecutive points further
     # apart than r·sin(Δφ)/sin(λ − Δφ) + 3σ start a new run
     breakpoint_lambda_deg: float = 10.0  # deg, shallowest beam-to-wall incidence still one run
+    max_missing_beams: int = 2  # beams; more invalid beams than this in a row split the run
+    #   (isolated dropouts are bridged; a doorway or glass pane with no return is not)
     breakpoint_sigma: float = 0.01  # m, range noise allowed for in the threshold (SICK ~1 cm)
     # --- iterative end-point fit
     delta_max: float = 0.04  # m, max point-to-chord distance of a group (4σ of 1 cm noise)
@@ -197,7 +199,8 @@ class GridConfig:
     rho_support_min: float = 0.10  # m, floor on the support half-width of t_rho
     heading_core_map_deg: float = 1.0  # deg, added core of induced headings (map imprecision)
     heading_support_map_deg: float = 4.0  # deg, added support of induced headings
-    extent_margin: float = 0.4  # m, observed endpoints may overhang the map segment this much
+    extent_margin: float = 0.8  # m, observed endpoints may overhang the map segment this much
+    #   (fused local-map segments overshoot corners and doorways by up to ~0.5 m)
     collinear_gap: float = 1.2  # m, the extent check spans collinear map segments this close
     # --- update
     bias_floor: float = 1e-3  # -, no cell's bias drops below this: every cell stays recoverable

@@ -123,14 +123,26 @@ def extract_laser_segments(ranges: np.ndarray, angles: np.ndarray, mount: np.nda
     r = np.asarray(ranges, dtype=float)
     phi = np.asarray(angles, dtype=float)
     ok = np.isfinite(r) & (r > 0.0) & (r < config.range_max)
+    idx = np.flatnonzero(ok)
     r, phi = r[ok], phi[ok]
+    if len(idx) > 1 and config.max_missing_beams >= 0:
+        # a run of missing returns (a doorway into open space, glass, a dark surface) ends
+        # the run: without this the adaptive threshold, computed over the whole angular gap,
+        # would bridge it. The breakpoint test sees such a gap as a jump past λ.
+        step = np.diff(phi)
+        lam = np.deg2rad(config.breakpoint_lambda_deg)
+        gap = np.diff(idx) > 1 + config.max_missing_beams
+        step[gap] = np.where(step[gap] >= 0, 2.0, -2.0) * lam
+        phi_break = np.concatenate([phi[:1], phi[0] + np.cumsum(step)])
+    else:
+        phi_break = phi
     if len(r) < max(config.n_min, 3):
         return FuzzySegments.empty()
     mount = np.asarray(mount, dtype=float)
     a = phi + mount[2]
     xs = mount[0] + r * np.cos(a)
     ys = mount[1] + r * np.sin(a)
-    out, count = _scan_groups(xs, ys, r, phi, np.deg2rad(config.breakpoint_lambda_deg),
+    out, count = _scan_groups(xs, ys, r, phi_break, np.deg2rad(config.breakpoint_lambda_deg),
                               config.breakpoint_sigma, config.delta_max, config.n_min,
                               config.min_length, config.end_trim)
     if count == 0:

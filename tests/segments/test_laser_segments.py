@@ -81,6 +81,18 @@ def test_dropouts_do_not_split_but_a_gap_in_the_wall_does():
     assert np.sum(np.abs(segs.rho - 4.0) < 0.03) == 1
 
 
+def test_a_doorway_into_open_space_is_not_bridged():
+    # a 0.6 m doorway 5 m away with nothing behind it within range: the beams through it
+    # return nothing, and the two wall pieces must stay two segments (the opening spans
+    # less than the breakpoint angle λ, so only the missing returns reveal it)
+    starts, ends = [[5.0, -3.0], [5.0, 0.3]], [[5.0, -0.3], [5.0, 3.0]]
+    segs = extract_laser_segments(scan(starts, ends, noise=0.01), ANGLES, np.zeros(3),
+                                  LaserSegmentConfig())
+    assert len(segs) == 2
+    ys = np.sort(np.concatenate([segs.start[:, 1], segs.end[:, 1]]))
+    assert ys[1] < -0.2 and ys[2] > 0.2  # no segment spans the opening
+
+
 def test_short_pieces_and_invalid_ranges_give_nothing():
     cfg = LaserSegmentConfig()
     short = scan([[2.0, -0.1]], [[2.0, 0.1]], noise=0.005)  # 0.2 m < min_length
