@@ -92,6 +92,26 @@ def common(f: Callable) -> Callable:
     return f
 
 
+def topics(f: Callable) -> Callable:
+    """Topic and frame names for other people's bags (defaults: the CONTRACT's)."""
+    f = click.option("--base-frame", default="base_link", show_default=True,
+                     help="The robot's frame in /tf and /tf_static.")(f)
+    f = click.option("--sonar-topic", default="/sonar", show_default=True,
+                     help="sensor_msgs/Range topic (optional).")(f)
+    f = click.option("--odom-topic", default="/odom", show_default=True,
+                     help="nav_msgs/Odometry topic; without it odometry comes from /tf.")(f)
+    f = click.option("--scan-topic", default="/scan", show_default=True,
+                     help="sensor_msgs/LaserScan topic.")(f)
+    return f
+
+
+def _read_log(path: str, scan_topic: str, odom_topic: str, sonar_topic: str,
+              base_frame: str):  # noqa: ANN202
+    from .io.log import read_log
+    return read_log(path, scan_topic=scan_topic, odom_topic=odom_topic, sonar_topic=sonar_topic,
+                    base_frame=base_frame)
+
+
 # --- the commands -----------------------------------------------------------------------
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
@@ -164,8 +184,10 @@ def simulate(world: str, duration: float | None, seed: int | None, route: str | 
               help="Output MCAP [logs/<stem>.segments.mcap].")
 @click.option("--sensors", default="laser,sonar", show_default=True, help="Sensors to use.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+@topics
 @common
-def segments(log_path: str, out: str | None, sensors: str, as_json: bool,
+def segments(log_path: str, out: str | None, sensors: str, as_json: bool, scan_topic: str,
+             odom_topic: str, sonar_topic: str, base_frame: str,
              config_path: str | None, sets: tuple[str, ...], quiet: bool) -> None:
     """Extract fuzzy segments from laser scans and sonar readings.
 
@@ -181,10 +203,10 @@ def segments(log_path: str, out: str | None, sensors: str, as_json: bool,
     use = _sensors(sensors)
     import numpy as np
 
-    from .io.log import read_log, write_segments
+    from .io.log import write_segments
     from .segments import segments_from_log
 
-    log = read_log(log_path)
+    log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame)
     target = Path(out) if out else LOGS / f"{_stem(log_path)}.segments.mcap"
     progress = Progress("segments", quiet or as_json)
     t0 = time.process_time()
@@ -224,9 +246,11 @@ def segments(log_path: str, out: str | None, sensors: str, as_json: bool,
 @click.option("--sensors", default="laser,sonar", show_default=True, help="Sensors to use.")
 @click.option("--out", "-o", type=str, default=None, help="Output line map [logs/<stem>.map.json].")
 @click.option("--plot", type=str, default=None, metavar="MAP.png", help="Also draw the map.")
+@topics
 @common
 def map_cmd(log_path: str | None, poses: str, from_grid: str | None, sensors: str,
-            out: str | None, plot: str | None, config_path: str | None, sets: tuple[str, ...],
+            out: str | None, plot: str | None, scan_topic: str, odom_topic: str,
+            sonar_topic: str, base_frame: str, config_path: str | None, sets: tuple[str, ...],
             quiet: bool) -> None:
     """Fuse a log's fuzzy segments into a fuzzy segment map (a line map with fuzzy fields).
 
@@ -252,9 +276,9 @@ def map_cmd(log_path: str | None, poses: str, from_grid: str | None, sensors: st
         if not log_path:
             raise FuzzysegError("missing LOG (or --from-grid MAP.yaml); see fuzzyseg map --help")
         from .fusion import build_global_map
-        from .io.log import read_log, read_results
+        from .io.log import read_results
 
-        log = read_log(log_path)
+        log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame)
         reference = log.line_map
         if poses == "ground_truth":
             if log.ground_truth is None:
@@ -291,8 +315,10 @@ def map_cmd(log_path: str | None, poses: str, from_grid: str | None, sensors: st
 @click.option("--out", "-o", type=str, default=None,
               help="Output MCAP [logs/<stem>.localized.mcap].")
 @click.option("--json", "as_json", is_flag=True, help="Print the run summary as JSON.")
+@topics
 @common
 def localize(log_path: str, map_path: str | None, sensors: str, out: str | None, as_json: bool,
+             scan_topic: str, odom_topic: str, sonar_topic: str, base_frame: str,
              config_path: str | None, sets: tuple[str, ...], quiet: bool) -> None:
     """Global localization on the 2½-D fuzzy possibility grid, from total ignorance.
 
@@ -306,10 +332,10 @@ def localize(log_path: str, map_path: str | None, sensors: str, out: str | None,
     """
     cfg = _config(config_path, sets)
     use = _sensors(sensors)
-    from .io.log import read_log, write_results
+    from .io.log import write_results
     from .localize import localize as run_localization
 
-    log = read_log(log_path)
+    log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame)
     if map_path:
         from .io.rosmap import load_map
         line_map = load_map(map_path)
