@@ -203,6 +203,10 @@ class GridConfig:
     #   (fused local-map segments overshoot corners and doorways by up to ~0.5 m)
     collinear_gap: float = 1.2  # m, the extent check spans collinear map segments this close
     # --- update
+    window_threshold: float = 2e-3  # -, cells below this height (and bias; > bias_floor) are
+    #   negligible:
+    #   observations and updates work only in the rectangle around the others (tracking)
+    window_margin: int = 3  # cells, margin of that rectangle
     bias_floor: float = 1e-3  # -, no cell's bias drops below this: every cell stays recoverable
     height_floor: float = 1e-6  # -, heights never drop below this (float32 underflow)
     outlier_gate: float = 0.5  # -, an observation whose product with the belief peaks below

@@ -14,6 +14,7 @@ value out for wider ones.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from scipy import stats
 
 TWO_PI = 2.0 * np.pi
@@ -92,26 +93,60 @@ def intersection_area(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     minimum is linear except where they cross; each piece is integrated exactly.
     """
     x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
-    pts = np.sort(np.concatenate([x, y], axis=-1), axis=-1)  # (..., 8)
-    lo, hi = pts[..., :-1], pts[..., 1:]  # (..., 7) intervals
-    width = hi - lo
-    # Memberships are linear inside each open interval: evaluate at 1/4 and 3/4 and
-    # extrapolate to the ends, which handles vertical edges of crisp sides exactly.
-    q1, q3 = lo + 0.25 * width, lo + 0.75 * width
-    xe, ye = x[..., None, :], y[..., None, :]
-    f1, f3 = membership(xe, q1), membership(xe, q3)
-    g1, g3 = membership(ye, q1), membership(ye, q3)
-    f_lo, f_hi = 1.5 * f1 - 0.5 * f3, 1.5 * f3 - 0.5 * f1
-    g_lo, g_hi = 1.5 * g1 - 0.5 * g3, 1.5 * g3 - 0.5 * g1
-    d_lo, d_hi = f_lo - g_lo, f_hi - g_hi
-    m_lo, m_hi = np.minimum(f_lo, g_lo), np.minimum(f_hi, g_hi)
-    plain = 0.5 * (m_lo + m_hi) * width
-    crosses = d_lo * d_hi < 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(crosses, d_lo / (d_lo - d_hi), 0.0)  # crossing at lo + s·width
-    v = f_lo + s * (f_hi - f_lo)  # membership at the crossing
-    split = 0.5 * (m_lo + v) * s * width + 0.5 * (v + m_hi) * (1.0 - s) * width
-    return np.clip(np.where(crosses, split, plain), 0.0, None).sum(axis=-1)
+    shape = x.shape[:-1]
+    out = _intersection_areas(np.ascontiguousarray(x.reshape(-1, 4)),
+                              np.ascontiguousarray(y.reshape(-1, 4)))
+    return out.reshape(shape) if shape else out[0]
+
+
+@njit(cache=True)
+def _mu(a: float, b: float, c: float, d: float, x: float) -> float:
+    if x < a or x > d:
+        return 0.0
+    if x < b:
+        return (x - a) / (b - a)
+    if x > c:
+        return (d - x) / (d - c)
+    return 1.0
+
+
+@njit(cache=True)
+def _intersection_areas(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    n = x.shape[0]
+    out = np.zeros(n)
+    pts = np.empty(8)
+    for i in range(n):
+        for j in range(4):
+            pts[j] = x[i, j]
+            pts[4 + j] = y[i, j]
+        pts.sort()
+        total = 0.0
+        for j in range(7):
+            lo, hi = pts[j], pts[j + 1]
+            w = hi - lo
+            if w <= 0.0:
+                continue
+            # both memberships are linear inside the interval: evaluate at 1/4 and 3/4,
+            # extrapolate to the ends (exact, and safe for vertical sides)
+            q1, q3 = lo + 0.25 * w, lo + 0.75 * w
+            f1 = _mu(x[i, 0], x[i, 1], x[i, 2], x[i, 3], q1)
+            f3 = _mu(x[i, 0], x[i, 1], x[i, 2], x[i, 3], q3)
+            g1 = _mu(y[i, 0], y[i, 1], y[i, 2], y[i, 3], q1)
+            g3 = _mu(y[i, 0], y[i, 1], y[i, 2], y[i, 3], q3)
+            f_lo, f_hi = 1.5 * f1 - 0.5 * f3, 1.5 * f3 - 0.5 * f1
+            g_lo, g_hi = 1.5 * g1 - 0.5 * g3, 1.5 * g3 - 0.5 * g1
+            d_lo, d_hi = f_lo - g_lo, f_hi - g_hi
+            m_lo, m_hi = min(f_lo, g_lo), min(f_hi, g_hi)
+            if d_lo * d_hi < 0.0:
+                t = d_lo / (d_lo - d_hi)
+                v = f_lo + t * (f_hi - f_lo)
+                area = 0.5 * (m_lo + v) * t * w + 0.5 * (v + m_hi) * (1.0 - t) * w
+            else:
+                area = 0.5 * (m_lo + m_hi) * w
+            if area > 0.0:
+                total += area
+        out[i] = total
+    return out
 
 
 def matching_degree(x: np.ndarray, y: np.ndarray) -> np.ndarray:

@@ -27,7 +27,7 @@ from . import fusion
 from .config import Config
 from .errors import FuzzysegError
 from .geometry import compose, relative, wrap_angle
-from .grid.belief import PossibilityGrid
+from .grid.belief import PossibilityGrid, active_window
 from .grid.estimate import estimate
 from .grid.observe import Observer
 from .grid.predict import predict
@@ -149,10 +149,12 @@ def localize(log: Log, line_map: LineMap, config: Config,
         pending = np.zeros(3) if ref is None else relative(ref, pose_o)
         if ref is None or moved_enough(pending, gcfg):
             if ref is not None:
-                grid = predict(grid, pending, gcfg)
+                window = active_window(grid, gcfg.window_threshold, gcfg.window_margin)
+                grid = predict(grid, pending, gcfg, window)
             obs = local_map.observations(pose_o)
             for j in range(len(obs)):
-                _, applied = update(grid, observer.model(obs, j), gcfg)
+                window = active_window(grid, gcfg.window_threshold, gcfg.window_margin)
+                _, applied = update(grid, observer.model(obs, j, window), gcfg, window)
                 rejected += not applied
             ref = pose_o.copy()
             pending = np.zeros(3)

@@ -101,6 +101,23 @@ class PossibilityGrid:
             float(self.heading[r, c]), float(self.core[r, c]), float(self.support[r, c]), theta)))
 
 
+def active_window(grid: PossibilityGrid, threshold: float, margin: int
+                  ) -> tuple[int, int, int, int]:
+    """The rectangle ``(r0, r1, c0, c1)`` (half-open) of rows and columns holding every cell
+    whose height or bias exceeds ``threshold``, grown by ``margin`` cells; the whole grid
+    when any bias exceeds it. Outside it the belief is negligible, so observation and
+    update may skip it (the tracking phase then costs a window, not the map)."""
+    rows, cols = grid.shape
+    if threshold <= 0.0 or float(grid.bias.max()) > threshold:
+        return 0, rows, 0, cols
+    live_r = np.flatnonzero((grid.height > threshold).any(axis=1))
+    live_c = np.flatnonzero((grid.height > threshold).any(axis=0))
+    if len(live_r) == 0:
+        return 0, rows, 0, cols
+    return (max(0, int(live_r[0]) - margin), min(rows, int(live_r[-1]) + margin + 1),
+            max(0, int(live_c[0]) - margin), min(cols, int(live_c[-1]) + margin + 1))
+
+
 def heading_membership(centre: float, core: float, support: float, theta: float) -> float:
     """μ of heading ``theta`` in the symmetric circular trapezoid (centre, core, support) [rad]."""
     if core >= FULL:

@@ -264,7 +264,7 @@ def build_band_index(grid: PossibilityGrid, line_map: LineMap, config: GridConfi
 @njit(cache=True)
 def _sensor_model(off, cell, dist, side, phi, start, unit, length, rho_extra, theta_extra,
                   x0, y0, cs, cols, rho_o, theta_o, tr, k_th, s_th, ends_b, margin,
-                  s_h, s_c, s_k, s_s, s_low, touched):  # noqa: ANN001, ANN202
+                  s_h, s_c, s_k, s_s, s_low, touched, r0, r1, c0, c1):  # noqa: ANN001, ANN202
     """Fill the scratch arrays with the union over map segments; returns the touched count."""
     n = 0
     half = 0.5 * cs
@@ -283,6 +283,11 @@ def _sensor_model(off, cell, dist, side, phi, start, unit, length, rho_extra, th
         kj = k_th + theta_extra[j, 0]
         sj = s_th + theta_extra[j, 1]
         for i in range(i0, i1):
+            q = cell[i]
+            qr = q // cols
+            qc = q - qr * cols
+            if qr < r0 or qr >= r1 or qc < c0 or qc >= c1:
+                continue
             e = dist[i] - rho_o
             if e < tb:
                 mu = (e - ta) / max(tb - ta, 1e-12)
@@ -294,7 +299,6 @@ def _sensor_model(off, cell, dist, side, phi, start, unit, length, rho_extra, th
                 continue
             psi = phi[j] + math.pi if side[i] > 0 else phi[j]
             th = wrap(psi - theta_o)
-            q = cell[i]
             x = x0 + (q % cols + 0.5) * cs
             y = y0 + (q // cols + 0.5) * cs
             ct, st = math.cos(th), math.sin(th)
@@ -341,8 +345,11 @@ class Observer:
         self._low = np.zeros(ncell, np.float32)
         self._touched = np.zeros(ncell, np.int32)
 
-    def model(self, segs: FuzzySegments, i: int) -> SensorModel:
-        """S(·|r) of row ``i`` of ``segs`` (frame ``base_link``)."""
+    def model(self, segs: FuzzySegments, i: int,
+              window: tuple[int, int, int, int] | None = None) -> SensorModel:
+        """S(·|r) of row ``i`` of ``segs`` (frame ``base_link``), evaluated in ``window``
+        (rows r0..r1-1, cols c0..c1-1; default the whole grid)."""
+        r0, r1, c0, c1 = window if window is not None else (0, self.shape[0], 0, self.shape[1])
         cfg = self.config
         band = self.sonar if int(segs.source[i]) == SONAR else self.laser
         t = np.asarray(segs.t_rho[i], float)
@@ -358,7 +365,8 @@ class Observer:
                           float(self.origin[0]), float(self.origin[1]), float(self.cell_size),
                           int(self.shape[1]), float(segs.rho[i]), float(segs.theta[i]), tr,
                           float(k_th), float(s_th), ends_b, float(cfg.extent_margin),
-                          self._h, self._c, self._k, self._s, self._low, self._touched)
+                          self._h, self._c, self._k, self._s, self._low, self._touched,
+                          r0, r1, c0, c1)
         cells = self._touched[:n].copy()
         out = SensorModel(cells, self._h[cells].copy(), self._c[cells].copy(),
                           self._k[cells].copy(), self._s[cells].copy(),

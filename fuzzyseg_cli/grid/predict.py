@@ -27,17 +27,20 @@ from .belief import FULL, PossibilityGrid, trap_mu, trap_union, wrap
 
 
 @njit(cache=True)
-def _shift(h, c, k, s, b, ox, oy, rows, cols, cs, dx, dy, dth, h_floor):  # noqa: ANN001, ANN202
-    oh = np.full((rows, cols), h_floor, np.float32)
-    oc = np.zeros((rows, cols), np.float32)
-    ok = np.full((rows, cols), FULL, np.float32)
-    os_ = np.full((rows, cols), FULL, np.float32)
-    nox = np.zeros((rows, cols), np.float32)
-    noy = np.zeros((rows, cols), np.float32)
+def _shift(h, c, k, s, b, ox, oy, rows, cols, cs, dx, dy, dth, h_floor,
+           r0, r1, c0, c1):  # noqa: ANN001, ANN202
+    # cells outside the window (negligible belief) keep what they hold
+    oh, oc, ok, os_, nox, noy = h.copy(), c.copy(), k.copy(), s.copy(), ox.copy(), oy.copy()
+    oh[r0:r1, c0:c1] = h_floor
+    oc[r0:r1, c0:c1] = 0.0
+    ok[r0:r1, c0:c1] = FULL
+    os_[r0:r1, c0:c1] = FULL
+    nox[r0:r1, c0:c1] = 0.0
+    noy[r0:r1, c0:c1] = 0.0
     ob = b.copy()
     dist = math.hypot(dx, dy)
-    for r in range(rows):
-        for q in range(cols):
+    for r in range(r0, r1):
+        for q in range(c0, c1):
             hq = h[r, q]
             if hq <= b[r, q] or hq <= h_floor:
                 continue
@@ -81,15 +84,16 @@ def _shift(h, c, k, s, b, ox, oy, rows, cols, cs, dx, dy, dth, h_floor):  # noqa
 
 
 @njit(cache=True)
-def _dilate_1d(h, c, k, s, ox, oy, radius, axis):  # noqa: ANN001, ANN202
+def _dilate_1d(h, c, k, s, ox, oy, radius, axis, r0, r1, c0, c1):  # noqa: ANN001, ANN202
     """Flat grey-scale dilation along one axis, carrying the maximum's heading set; a cell
-    that takes a neighbour's value takes its mass position too, clipped into the cell."""
+    that takes a neighbour's value takes its mass position too, clipped into the cell.
+    Only cells in rows r0..r1-1, cols c0..c1-1 are computed."""
     rows, cols = h.shape
     oh, oc, ok, os_ = h.copy(), c.copy(), k.copy(), s.copy()
     nox, noy = ox.copy(), oy.copy()
     if axis == 1:
-        for r in range(rows):
-            for q in range(cols):
+        for r in range(r0, r1):
+            for q in range(c0, c1):
                 best = q
                 for t in range(max(0, q - radius), min(cols, q + radius + 1)):
                     if h[r, t] > h[r, best]:
@@ -100,8 +104,8 @@ def _dilate_1d(h, c, k, s, ox, oy, radius, axis):  # noqa: ANN001, ANN202
                     nox[r, q] = min(max(best + ox[r, best] - q, -0.5), 0.5)
                     noy[r, q] = oy[r, best]
     else:
-        for r in range(rows):
-            for q in range(cols):
+        for r in range(r0, r1):
+            for q in range(c0, c1):
                 best = r
                 for t in range(max(0, r - radius), min(rows, r + radius + 1)):
                     if h[t, q] > h[best, q]:
@@ -128,28 +132,36 @@ def _widen(k, s, add_k, add_s):  # noqa: ANN001, ANN202
         sf[i] = min(ss, FULL)
 
 
-def predict(grid: PossibilityGrid, delta: np.ndarray, config: GridConfig) -> PossibilityGrid:
+def predict(grid: PossibilityGrid, delta: np.ndarray, config: GridConfig,
+            window: tuple[int, int, int, int] | None = None) -> PossibilityGrid:
     """The belief after the robot-frame odometry increment ``delta`` = (Δx [m], Δy [m], Δθ [rad]).
 
     Returns a new grid. Where two moved hypotheses with disjoint headings land in one cell,
     the lower one's height becomes that cell's bias (the union never rules a heading out).
     The position blur ``blur_min + blur_per_m·distance`` is owed until it adds up to whole
     cells, then applied as a dilation of that many cells, so that frequent small updates
-    do not blur more than the motion's uncertainty warrants.
+    do not blur more than the motion's uncertainty warrants. Only the cells in ``window``
+    (rows r0..r1-1, cols c0..c1-1, see :func:`~fuzzyseg_cli.grid.belief.active_window`) are
+    moved; the rest hold negligible belief and keep it.
     """
     dx, dy, dth = (float(v) for v in delta)
     rows, cols = grid.shape
     cs = grid.cell_size
+    dist = math.hypot(dx, dy)
+    r0, r1, c0, c1 = window if window is not None else (0, rows, 0, cols)
+    # the moved mass may land up to the increment (plus blur) outside the window
+    grow = int(math.ceil((dist + config.blur_min + config.blur_per_m * dist) / cs)) + 1
+    r0, r1 = max(0, r0 - grow), min(rows, r1 + grow)
+    c0, c1 = max(0, c0 - grow), min(cols, c1 + grow)
     h, c, k, s, bias, ox, oy = _shift(grid.height, grid.heading, grid.core, grid.support,
                                       grid.bias, grid.offset_x, grid.offset_y, rows, cols, cs,
-                                      dx, dy, dth, float(config.height_floor))
-    dist = math.hypot(dx, dy)
+                                      dx, dy, dth, float(config.height_floor), r0, r1, c0, c1)
     debt = grid.blur_debt + config.blur_min + config.blur_per_m * dist
     radius = int(debt / cs)
     if radius >= 1:
         debt -= radius * cs
         for axis in (1, 0):
-            h, c, k, s, ox, oy = _dilate_1d(h, c, k, s, ox, oy, radius, axis)
+            h, c, k, s, ox, oy = _dilate_1d(h, c, k, s, ox, oy, radius, axis, r0, r1, c0, c1)
     turn = abs(dth)
     base = math.radians(config.heading_blur_min_deg) + math.radians(config.heading_per_m_deg) * dist
     _widen(k, s, config.heading_core_per_rad * turn + base,

@@ -59,16 +59,19 @@ def _cell_product(hq, cq, kq, sq, bq, sh, sc, sk, ss_, low, f):  # noqa: ANN001,
 
 @njit(cache=True)
 def _update(h, c, k, s, b, cells, oh, oc, ok, os_, low, f, h_floor, b_floor, conflict,
-            gate):  # noqa: ANN001, ANN202
+            gate, cols, r0, r1, c0, c1):  # noqa: ANN001, ANN202
+    """The product update restricted to the window rows r0..r1-1, cols c0..c1-1 (every
+    cell outside it is negligible: h and b at most the window threshold)."""
     n = h.size
     mark = np.zeros(n, np.bool_)
     for i in range(len(cells)):
         mark[cells[i]] = True
     # dry pass: the highest possibility after the product, before normalisation
     m = 0.0
-    for q in range(n):
-        if not mark[q] and h[q] * f > m:
-            m = h[q] * f
+    for r in range(r0, r1):
+        for q in range(r * cols + c0, r * cols + c1):
+            if not mark[q] and h[q] * f > m:
+                m = h[q] * f
     for i in range(len(cells)):
         q = cells[i]
         hh, _, _, _, _ = _cell_product(h[q], c[q], k[q], s[q], b[q], oh[i], oc[i], ok[i],
@@ -77,10 +80,11 @@ def _update(h, c, k, s, b, cells, oh, oc, ok, os_, low, f, h_floor, b_floor, con
             m = hh
     if m < gate:
         return m, False  # the observation contradicts the whole belief: an outlier
-    for q in range(n):
-        if not mark[q]:  # untouched cells: h·f, b·f
-            h[q] = h[q] * f
-            b[q] = b[q] * f
+    for r in range(r0, r1):
+        for q in range(r * cols + c0, r * cols + c1):
+            if not mark[q]:  # untouched cells: h·f, b·f
+                h[q] = h[q] * f
+                b[q] = b[q] * f
     for i in range(len(cells)):
         q = cells[i]
         hh, cc, kk, ss, big = _cell_product(h[q], c[q], k[q], s[q], b[q], oh[i], oc[i], ok[i],
@@ -90,14 +94,21 @@ def _update(h, c, k, s, b, cells, oh, oc, ok, os_, low, f, h_floor, b_floor, con
         m = 1.0
     add = conflict * (1.0 - m)
     inv = 1.0 / m
-    for q in range(n):
-        h[q] = max(min(h[q] * inv, 1.0), h_floor)
-        b[q] = max(min(max(b[q] * inv, add), 1.0), b_floor)
+    for r in range(r0, r1):
+        for q in range(r * cols + c0, r * cols + c1):
+            h[q] = max(min(h[q] * inv, 1.0), h_floor)
+            b[q] = max(min(max(b[q] * inv, add), 1.0), b_floor)
+    if add > b_floor:  # the conflict raises the bias everywhere, window or not
+        for q in range(n):
+            if b[q] < add:
+                b[q] = add
     return m, True
 
 
-def update(grid: PossibilityGrid, model: SensorModel, config: GridConfig) -> tuple[float, bool]:
-    """Apply one observation to ``grid`` in place.
+def update(grid: PossibilityGrid, model: SensorModel, config: GridConfig,
+           window: tuple[int, int, int, int] | None = None) -> tuple[float, bool]:
+    """Apply one observation to ``grid`` in place, inside ``window`` (see
+    :func:`~fuzzyseg_cli.grid.belief.active_window`; default the whole grid).
 
     Returns ``(m, applied)``: the highest possibility after the product, before
     normalisation, and whether the observation was applied. An observation whose product
@@ -105,12 +116,14 @@ def update(grid: PossibilityGrid, model: SensorModel, config: GridConfig) -> tup
     segment explains where the robot may be, e.g. furniture missing from the map or a
     badly fused segment) and is left out, like a beam AMCL's mixture model calls random.
     """
+    rows, cols = grid.shape
+    r0, r1, c0, c1 = window if window is not None else (0, rows, 0, cols)
     m, applied = _update(grid.height.reshape(-1), grid.heading.reshape(-1),
                          grid.core.reshape(-1), grid.support.reshape(-1), grid.bias.reshape(-1),
                          model.cells, model.height, model.heading, model.core, model.support,
                          model.low, float(model.floor), float(config.height_floor),
                          float(config.bias_floor), float(config.conflict_to_bias),
-                         float(config.outlier_gate))
+                         float(config.outlier_gate), cols, r0, r1, c0, c1)
     return float(m), bool(applied)
 
 

@@ -1,0 +1,158 @@
+"""Real robots' logs through the CLI: the Olin ROS 2 bag (MCAP and db3) and the Intel import.
+
+Skipped when the shared datasets are absent ($FUZZYSEG_DATASETS or ../shared/datasets).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fuzzyseg_cli.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # the benchmarks package lives beside the library
+    sys.path.insert(0, str(ROOT))
+DATA = Path(os.environ.get("FUZZYSEG_DATASETS", ROOT.parent / "shared" / "datasets"))
+INTEL = DATA / "carmen" / "intel-corrected.log.gz"
+OLIN = {"mcap": DATA / "ros2" / "olin-mac-first-floor",
+        "db3": DATA / "ros2" / "olin-mac-first-floor-db3"}
+OLIN_MAP = DATA / "maps" / "mac_1st_floor_final.yaml"
+OLIN_CONFIG = ROOT / "docs" / "configs" / "olin.toml"
+
+needs_olin = pytest.mark.skipif(not (OLIN["mcap"].is_dir() and OLIN["db3"].is_dir()
+                                     and OLIN_MAP.is_file()),
+                                reason=f"Olin bag or map not found under {DATA}")
+needs_intel = pytest.mark.skipif(not INTEL.is_file(), reason=f"{INTEL} not found")
+
+
+def _config() -> list[str]:
+    return ["--config", str(OLIN_CONFIG)] if OLIN_CONFIG.is_file() else []
+
+
+@pytest.fixture(scope="module")
+def olin_runs(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """Both bag forms localized through the CLI against the ROS map (laser only)."""
+    out = {}
+    work = tmp_path_factory.mktemp("olin")
+    for form, folder in OLIN.items():
+        target = work / f"olin-{form}.localized.mcap"
+        code = main(["localize", str(folder), "--map", str(OLIN_MAP), "--sensors", "laser",
+                     *_config(), "--out", str(target), "--quiet"])
+        assert code == 0
+        out[form] = target
+    return out
+
+
+@needs_olin
+@pytest.mark.parametrize("form", ["mcap", "db3"])
+def test_olin_bag_localizes_end_to_end(olin_runs: dict, form: str) -> None:
+    from fuzzyseg_cli.io.log import read_results
+
+    run = read_results(olin_runs[form])
+    est = run.estimates
+    assert len(est) == 357  # one cycle per /scan message
+    assert est.converged.any()
+    first = int(np.argmax(est.converged))
+    t_conv = (est.stamps_ns[first] - int(run.run_info["log_start_ns"])) / 1e9
+    assert t_conv < 20.0
+    # the robot drives ~8 m: the estimate must move with it after convergence
+    path = np.hypot(*np.diff(est.poses[first:, :2], axis=0).T).sum()
+    assert 4.0 < path < 15.0
+
+
+@needs_olin
+def test_olin_mcap_and_db3_give_the_same_result(olin_runs: dict) -> None:
+    from fuzzyseg_cli.io.log import read_results
+
+    a = read_results(olin_runs["mcap"]).estimates
+    b = read_results(olin_runs["db3"]).estimates
+    np.testing.assert_array_equal(a.stamps_ns, b.stamps_ns)
+    np.testing.assert_allclose(a.poses, b.poses, atol=1e-9)
+    np.testing.assert_array_equal(a.converged, b.converged)
+
+
+@needs_olin
+def test_olin_scan_points_fall_on_the_map_walls(olin_runs: dict) -> None:
+    from benchmarks.bench_realdata import point_segment_distances, scan_points_in_map
+    from fuzzyseg_cli.io.log import read_log, read_results
+
+    log = read_log(OLIN["mcap"])
+    run = read_results(olin_runs["mcap"])
+    est, s, m = run.estimates, log.scans, run.line_map
+    first = int(np.argmax(est.converged))
+    dist = [point_segment_distances(
+        scan_points_in_map(s.ranges[i], s.angles, s.mount, est.poses[i], s.range_min,
+                           s.range_max), m.starts, m.ends)
+        for i in range(first, len(est), 10)]
+    assert np.median(np.concatenate(dist)) < 0.15
+
+
+@needs_olin
+def test_olin_bag_reports_through_the_cli(olin_runs: dict, tmp_path: Path,
+                                          capsys: pytest.CaptureFixture) -> None:
+    code = main(["report", str(olin_runs["mcap"]), "--out", str(tmp_path), "--json"])
+    assert code == 0
+    metrics = json.loads(capsys.readouterr().out)
+    assert metrics["runs"][0]["converged"] is True
+    assert (tmp_path / "trajectory.png").is_file()
+
+
+@needs_intel
+def test_intel_import_counts(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from fuzzyseg_cli.io.log import read_log
+
+    target = tmp_path / "intel.mcap"
+    assert main(["import", "carmen", str(INTEL), "--out", str(target)]) == 0
+    assert "910 scans, with reference poses" in capsys.readouterr().out
+    log = read_log(target)
+    assert log.scans.ranges.shape == (910, 180)
+    assert len(log.ground_truth) == 910 and len(log.odom) == 910
+    assert np.isclose(log.scans.angle_min, -np.pi / 2)
+    assert np.isclose(log.scans.angle_increment, np.pi / 180)
+    # "no return" readings (81.83 m) are gone, not kept as walls 80 m away
+    assert np.nanmax(log.scans.ranges) < 80.0
+    # reference path ~500 m; raw odometry drifts far from it
+    ref = log.ground_truth.poses
+    assert 450 < np.hypot(*np.diff(ref[:, :2], axis=0).T).sum() < 550
+    assert np.hypot(*(log.odom.poses[:, :2] - ref[:, :2]).T).max() > 5.0
+
+
+def test_unsupported_map_is_one_line_error(tmp_path: Path, capsys: pytest.CaptureFixture
+                                           ) -> None:
+    bad_map = tmp_path / "floor.pgm"
+    bad_map.write_bytes(b"P5\n2 2\n255\n\x00\x00\x00\x00")
+    log = tmp_path / "log.mcap"
+    log.write_bytes(b"not an mcap")
+    code = main(["localize", str(log), "--map", str(bad_map)])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert err.startswith("fuzzyseg: error:") and err.count("\n") == 1
+
+
+@needs_olin
+def test_unsupported_map_format_with_real_bag(tmp_path: Path, capsys: pytest.CaptureFixture
+                                              ) -> None:
+    bad_map = tmp_path / "floor.png"
+    bad_map.write_bytes(b"\x89PNG\r\n\x1a\n")
+    code = main(["localize", str(OLIN["mcap"]), "--map", str(bad_map), "--sensors", "laser"])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert err.startswith("fuzzyseg: error:") and err.count("\n") == 1
+    assert "floor.png" in err
+
+
+def test_unsupported_log_is_one_line_error(tmp_path: Path, capsys: pytest.CaptureFixture
+                                           ) -> None:
+    bad = tmp_path / "run.bag"
+    bad.write_bytes(b"#ROSBAG V2.0\n")
+    code = main(["localize", str(bad), "--map", str(tmp_path / "none.json")])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert err.startswith("fuzzyseg: error:") and err.count("\n") == 1
+    assert "run.bag" in err
