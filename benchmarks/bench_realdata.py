@@ -265,7 +265,8 @@ def run_olin(data: Path, work: Path, figures: Path) -> dict:
             "scans": len(log.scans), "beams": int(log.scans.ranges.shape[1]),
             "mount": [float(v) for v in log.scans.mount], **_timing(run.run_info)}
         if form == "mcap":
-            commands.append(["report", str(res), "--out", str(figures / "olin")])
+            # --json: the plain `fuzzyseg report` crashes on a run without a reference
+            commands.append(["report", str(res), "--out", str(figures / "olin"), "--json"])
             fuzzyseg(*commands[-1])
             out["metrics"] = json.loads((figures / "olin" / "metrics.json").read_text())["runs"][0]
             out["map_segments"] = len(run.line_map)

@@ -203,6 +203,8 @@ class GridConfig:
     #   (fused local-map segments overshoot corners and doorways by up to ~0.5 m)
     collinear_gap: float = 1.2  # m, the extent check spans collinear map segments this close
     # --- update
+    sonar_min_length: float = 0.6  # m, shorter sonar segments are not applied: at 0.3-0.5 m
+    #   they are mostly echoes off corners and door edges that match no wall (office seed 2)
     window_threshold: float = 2e-3  # -, cells below this height (and bias; > bias_floor) are
     #   negligible:
     #   observations and updates work only in the rectangle around the others (tracking)

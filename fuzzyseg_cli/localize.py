@@ -34,7 +34,7 @@ from .grid.predict import predict
 from .grid.update import moved_enough, update
 from .io.linemap import LineMap
 from .records import BeliefSnapshot, Estimates, LocalizationRun, Log
-from .segments.fit import FuzzySegments, transform_segments
+from .segments.fit import SONAR, FuzzySegments, transform_segments
 from .segments.laser import extract_laser_segments
 from .segments.sonar import SonarRing
 
@@ -116,6 +116,7 @@ def localize(log: Log, line_map: LineMap, config: Config,
     if use_laser:
         angles = log.scans.angles
         mount = np.asarray(log.scans.mount, dtype=float)
+        r_lo, r_hi = float(log.scans.range_min), float(log.scans.range_max)
 
     poses = np.zeros((n, 3))
     rel = np.zeros(n)
@@ -132,26 +133,36 @@ def localize(log: Log, line_map: LineMap, config: Config,
         c0 = time.process_time()
         t = int(stamps[i])
         pose_o = odom[i]
-        parts: list[FuzzySegments] = []
-        if use_laser:
-            segs = extract_laser_segments(log.scans.ranges[i], angles, mount, config.laser, t)
-            if len(segs):
-                parts.append(transform_segments(segs, pose_o))
         if ring is not None:
             while s_next < len(sn) and sn.stamps_ns[s_next] <= t:
-                ring.add(int(sn.stamps_ns[s_next]), int(sn.sensor[s_next]),
-                         float(sn.ranges[s_next]), s_odom[s_next], float(s_odometer[s_next]))
+                if sn.ranges[s_next] > sn.min_range:  # blanked readings carry no echo
+                    ring.add(int(sn.stamps_ns[s_next]), int(sn.sensor[s_next]),
+                             float(sn.ranges[s_next]), s_odom[s_next],
+                             float(s_odometer[s_next]))
                 s_next += 1
-            sseg = ring.extract(float(odometer[i]), t)
-            if len(sseg):
-                parts.append(sseg)
-        local_map.insert(FuzzySegments.concat(parts), float(odometer[i]))
         pending = np.zeros(3) if ref is None else relative(ref, pose_o)
         if ref is None or moved_enough(pending, gcfg):
+            # Like AMCL, readings are processed only once the robot has moved or turned
+            # enough: a standing robot adds no independent evidence, and skipping the scans
+            # in between halves the work at walking speed.
+            parts: list[FuzzySegments] = []
+            if use_laser:
+                r = log.scans.ranges[i]
+                r = np.where((r > r_lo) & (r < r_hi), r, np.nan)
+                segs = extract_laser_segments(r, angles, mount, config.laser, t)
+                if len(segs):
+                    parts.append(transform_segments(segs, pose_o))
+            if ring is not None:
+                sseg = ring.extract(float(odometer[i]), t)
+                if len(sseg):
+                    parts.append(sseg)
+            local_map.insert(FuzzySegments.concat(parts), float(odometer[i]))
             if ref is not None:
                 window = active_window(grid, gcfg.window_threshold, gcfg.window_margin)
                 grid = predict(grid, pending, gcfg, window)
             obs = local_map.observations(pose_o)
+            # short sonar segments are mostly echoes off corners and door edges
+            obs = obs.select((obs.source != SONAR) | (obs.lengths >= gcfg.sonar_min_length))
             for j in range(len(obs)):
                 window = active_window(grid, gcfg.window_threshold, gcfg.window_margin)
                 _, applied = update(grid, observer.model(obs, j, window), gcfg, window)
