@@ -59,6 +59,7 @@ class BandIndex:
     start: np.ndarray
     unit: np.ndarray
     length: np.ndarray
+    bbox: np.ndarray  # (S, 4) int: rows r0..r1-1 and cols c0..c1-1 holding the band's cells
     rho_extra: np.ndarray  # (S, 4) map t_rho (zeros for a plain map)
     theta_extra: np.ndarray  # (S, 2) map heading core/support half-widths [rad]
 
@@ -202,14 +203,20 @@ def _dilate_visibility(cells: np.ndarray, segs: np.ndarray, rows: int, cols: int
     yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
     disc = xx * xx + yy * yy <= radius_cells * radius_cells
     out_c, out_s = [], []
+    order = np.argsort(segs, kind="stable")
+    bounds = np.searchsorted(segs[order], np.arange(n_seg + 1))
     for j in range(n_seg):
-        mine = cells[segs == j]
+        mine = cells[order[bounds[j]:bounds[j + 1]]]
         if len(mine) == 0:
             continue
-        mask = np.zeros(rows * cols, bool)
-        mask[mine] = True
-        grown = ndimage.binary_dilation(mask.reshape(rows, cols), structure=disc).reshape(-1)
-        idx = np.flatnonzero(grown).astype(np.int32)
+        rr, cc = mine // cols, mine % cols
+        # dilate inside the segment's bounding box grown by the radius only
+        ra, rb = max(0, rr.min() - r), min(rows, rr.max() + r + 1)
+        ca, cb = max(0, cc.min() - r), min(cols, cc.max() + r + 1)
+        mask = np.zeros((rb - ra, cb - ca), bool)
+        mask[rr - ra, cc - ca] = True
+        gr, gc = np.nonzero(ndimage.binary_dilation(mask, structure=disc))
+        idx = ((gr + ra) * cols + (gc + ca)).astype(np.int32)
         out_c.append(idx)
         out_s.append(np.full(len(idx), j, np.int32))
     if not out_c:
@@ -255,14 +262,20 @@ def build_band_index(grid: PossibilityGrid, line_map: LineMap, config: GridConfi
     else:
         rho_extra = np.zeros((len(mats), 4))
         theta_extra = np.zeros((len(mats), 2))
+    bbox = np.zeros((len(mats), 4), np.int64)
+    rr, cc = cells // cols, cells % cols
+    for j in range(len(mats)):
+        if off[j + 1] > off[j]:
+            sl = slice(off[j], off[j + 1])
+            bbox[j] = rr[sl].min(), rr[sl].max() + 1, cc[sl].min(), cc[sl].max() + 1
     return BandIndex(off, cells.astype(np.int32), dist.astype(np.float32),
                      np.where(signed > 0, 1, -1).astype(np.int8), phi, p,
-                     start, unit, length, rho_extra,
+                     start, unit, length, bbox, rho_extra,
                      theta_extra)
 
 
 @njit(cache=True)
-def _sensor_model(off, cell, dist, side, phi, start, unit, length, rho_extra, theta_extra,
+def _sensor_model(off, cell, dist, side, phi, start, unit, length, bbox, rho_extra, theta_extra,
                   x0, y0, cs, cols, rho_o, theta_o, tr, k_th, s_th, ends_b, margin,
                   s_h, s_c, s_k, s_s, s_low, touched, r0, r1, c0, c1):  # noqa: ANN001, ANN202
     """Fill the scratch arrays with the union over map segments; returns the touched count."""
@@ -272,6 +285,8 @@ def _sensor_model(off, cell, dist, side, phi, start, unit, length, rho_extra, th
         lo_i, hi_i = off[j], off[j + 1]
         if hi_i <= lo_i:
             continue
+        if bbox[j, 0] >= r1 or bbox[j, 1] <= r0 or bbox[j, 2] >= c1 or bbox[j, 3] <= c0:
+            continue  # no cell of this band lies in the window
         ta = tr[0] + rho_extra[j, 0] - half * (abs(math.cos(phi[j])) + abs(math.sin(phi[j])))
         td = tr[3] + rho_extra[j, 3] + half * (abs(math.cos(phi[j])) + abs(math.sin(phi[j])))
         grow = half * (abs(math.cos(phi[j])) + abs(math.sin(phi[j])))
@@ -361,7 +376,7 @@ class Observer:
         s_th = max(0.5 * (tt[3] - tt[0]) + math.radians(cfg.heading_support_map_deg), k_th)
         ends_b = np.stack([segs.start[i], segs.end[i]]).astype(float)
         n = _sensor_model(band.off, band.cell, band.dist, band.side, band.phi, band.start,
-                          band.unit, band.length, band.rho_extra, band.theta_extra,
+                          band.unit, band.length, band.bbox, band.rho_extra, band.theta_extra,
                           float(self.origin[0]), float(self.origin[1]), float(self.cell_size),
                           int(self.shape[1]), float(segs.rho[i]), float(segs.theta[i]), tr,
                           float(k_th), float(s_th), ends_b, float(cfg.extent_margin),
