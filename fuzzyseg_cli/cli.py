@@ -409,7 +409,7 @@ def report(results: tuple[str, ...], out: str | None, compare: tuple[str, ...], 
         return
     _say(quiet, f"wrote {target}/metrics.json, trajectory.png, errors.png, report.md")
     for r in metrics["runs"]:
-        if r["converged"] and r["position_error_m"]:
+        if r["converged"] and r["position_error_m"]["mean"] is not None:
             pe, he = r["position_error_m"], r["heading_error_deg"]
             _say(quiet, f"  {r['name']}: converged at {r['convergence_time_s']:.1f} s, position "
                         f"mean {pe['mean']:.3f} max {pe['max']:.3f} m, heading mean "

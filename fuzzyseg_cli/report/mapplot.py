@@ -102,6 +102,6 @@ def plot_segment_map(m: LineMap, path: str | os.PathLike[str],
     fig.tight_layout()
     try:
         with atomic_path(path) as tmp:
-            fig.savefig(tmp, format="png")
+            fig.savefig(tmp, format="png", bbox_inches="tight")
     finally:
         plt.close(fig)
