@@ -197,8 +197,13 @@ class GridConfig:
     obs_floor: float = 0.15  # -, bias of S(.|r): possibility a cell keeps if r matches nothing
     rho_core_min: float = 0.03  # m, floor on the core half-width of t_rho (unmodelled error)
     rho_support_min: float = 0.10  # m, floor on the support half-width of t_rho
+    heading_core_min_deg: float = 1.0  # deg, the belief's heading core never narrows below
+    heading_support_min_deg: float = 4.0  # deg, ... nor its support (re-seen walls are not
+    #   independent evidence; a collapsed heading set loses the true pose on the next slip)
     heading_core_map_deg: float = 1.0  # deg, added core of induced headings (map imprecision)
     heading_support_map_deg: float = 4.0  # deg, added support of induced headings
+    extent_margin_rel: float = 0.1  # m/m, ... plus this share of the observed length: a
+    #   segment fused along a 16 m corridor wall grew 0.9 m past it with odometric drift
     extent_margin: float = 0.8  # m, observed endpoints may overhang the map segment this much
     #   (fused local-map segments overshoot corners and doorways by up to ~0.5 m)
     collinear_gap: float = 1.2  # m, the extent check spans collinear map segments this close
@@ -231,6 +236,8 @@ class GridConfig:
     peak_threshold: float = 0.8  # -, cells above this height form the region of highest poss.
     box_threshold: float = 0.05  # -, cells (and headings) above this possibility span the box
     reliability_threshold: float = 0.5  # -, converged needs at least this reliability
+    rival_distance: float = 1.0  # m, a cell this far from the peak blob is a rival hypothesis
+    rival_ratio: float = 0.5  # -, converged needs every rival below this share of the peak
     blob_size: float = 1.0  # m, converged needs the peak region to fit in this square
     peak_area_ref: float = 0.25  # m^2, a peak region up to this area costs no reliability
     # --- loop

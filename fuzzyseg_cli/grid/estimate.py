@@ -2,12 +2,15 @@
 
 Never changes the belief.
 
-* Pose: centre of gravity (weights h) of the cells with ``h ≥ peak_threshold``; heading =
-  circular mean of their trapezoid centres (weights h).
-* Reliability = ``(max h − max b) · min(1, peak_area_ref / area of the peak cells)``: high
-  only when the highest region clearly beats the bias *and* is small.
-* Converged: reliability ≥ ``reliability_threshold`` and the peak cells fit in a
-  ``blob_size`` × ``blob_size`` square (two separated blobs do not).
+* Pose: centre of gravity (weights h, at each cell's mass position) of the region of
+  highest possibility: the connected blob of cells with ``h ≥ peak_threshold · max h``
+  holding the maximum; heading = circular mean of their trapezoid centres (weights h).
+* Rival: the highest cell farther than ``rival_distance`` from that blob.
+* Reliability = ``(max h − max(max b, rival)) · min(1, peak_area_ref / blob area)``: high
+  only when the blob clearly beats the bias and every other place, *and* is small.
+* Converged: reliability ≥ ``reliability_threshold``, the blob fits in a ``blob_size`` ×
+  ``blob_size`` square, and no rival reaches ``rival_ratio · max h`` (two separated blobs, as
+  in a symmetric building, are not converged, however high each is).
 * Box: the x/y extent (cell edges, plus one cell) of the cells whose possibility
   ``max(b, h)`` reaches ``box_threshold``, and the smallest heading interval holding
   every heading whose possibility reaches it (the complement of the largest gap on the
@@ -19,6 +22,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy import ndimage
 
 from ..config import GridConfig
 from .belief import FULL, PossibilityGrid
@@ -76,10 +80,14 @@ def estimate(grid: PossibilityGrid, config: GridConfig
     xs, ys = grid.cell_centres()
     hmax = float(h.max())
     bmax = float(grid.bias.max())
-    peak = h >= config.peak_threshold * max(hmax, 1e-12)
-    rr, cc = np.nonzero(peak)
+    top = h >= config.peak_threshold * max(hmax, 1e-12)
+    # the region of highest possibility: the connected blob of top cells holding the maximum
+    labels, _ = ndimage.label(top, structure=np.ones((3, 3), bool))
+    r_max, c_max = np.unravel_index(int(np.argmax(h)), h.shape)
+    rr, cc = np.nonzero(labels == labels[r_max, c_max])
     w = h[rr, cc].astype(float)
-    px, py = xs[cc], ys[rr]
+    px = xs[cc] + cs * grid.offset_x[rr, cc]
+    py = ys[rr] + cs * grid.offset_y[rr, cc]
     x = float((w * px).sum() / w.sum())
     y = float((w * py).sum() / w.sum())
     th_c = grid.heading[rr, cc].astype(float)
@@ -89,11 +97,20 @@ def estimate(grid: PossibilityGrid, config: GridConfig
     else:
         wt = w * ~vague
         theta = float(math.atan2((wt * np.sin(th_c)).sum(), (wt * np.cos(th_c)).sum()))
+    # a rival: the highest cell farther than rival_distance from the blob
+    reach = int(math.ceil(config.rival_distance / cs))
+    rows, cols = h.shape
+    rest = h.copy()
+    rest[max(0, rr.min() - reach):min(rows, rr.max() + reach + 1),
+         max(0, cc.min() - reach):min(cols, cc.max() + reach + 1)] = 0.0
+    rival = float(rest.max())
     area = len(w) * cs * cs
-    reliability = max(0.0, hmax - bmax) * min(1.0, config.peak_area_ref / max(area, 1e-12))
+    reliability = max(0.0, hmax - max(bmax, rival)) * min(1.0, config.peak_area_ref
+                                                           / max(area, 1e-12))
     compact = (px.max() - px.min() + cs <= config.blob_size + 1e-9
                and py.max() - py.min() + cs <= config.blob_size + 1e-9)
-    converged = bool(reliability >= config.reliability_threshold and compact)
+    converged = bool(reliability >= config.reliability_threshold and compact
+                     and rival < config.rival_ratio * hmax)
     # box
     thr = config.box_threshold
     inbox = (h >= thr) | (grid.bias >= thr)

@@ -11,7 +11,8 @@ For an observed segment ``r = (ρ_o, θ_o, tρ, tθ)`` in ``base_link`` and a ma
   ``heading_core_map_deg`` / ``heading_support_map_deg`` (plus the map's ``t_theta``);
 * only where ``j`` is visible from the cell (no occluding map segment, within range) and
   the observed endpoints, placed through the cell's candidate pose, project inside ``j``
-  with ``extent_margin``.
+  with ``extent_margin`` plus ``extent_margin_rel`` times the observed length (a long
+  local-map segment carries the odometric drift of the way along it).
 
 The union over ``j`` keeps one heading trapezoid per cell (envelope if they overlap, else
 the higher). The result is sparse: only cells inside some segment's distance band.
@@ -379,7 +380,8 @@ class Observer:
                           band.unit, band.length, band.bbox, band.rho_extra, band.theta_extra,
                           float(self.origin[0]), float(self.origin[1]), float(self.cell_size),
                           int(self.shape[1]), float(segs.rho[i]), float(segs.theta[i]), tr,
-                          float(k_th), float(s_th), ends_b, float(cfg.extent_margin),
+                          float(k_th), float(s_th), ends_b,
+                          float(cfg.extent_margin + cfg.extent_margin_rel * segs.lengths[i]),
                           self._h, self._c, self._k, self._s, self._low, self._touched,
                           r0, r1, c0, c1)
         cells = self._touched[:n].copy()

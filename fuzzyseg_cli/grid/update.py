@@ -30,10 +30,14 @@ from .observe import SensorModel
 
 
 @njit(cache=True)
-def _cell_product(hq, cq, kq, sq, bq, sh, sc, sk, ss_, low, f):  # noqa: ANN001, ANN202
+def _cell_product(hq, cq, kq, sq, bq, sh, sc, sk, ss_, low, f, kmin, smin):  # noqa: ANN001, ANN202
     """The product of one cell's belief with S(·|r) there: ``(h, c, k, s, b)``."""
     fq = max(f, low)  # this cell's floor of S: headings of dropped hypotheses
     H, ci, ki, si = trap_intersect(cq, kq, sq, sc, sk, ss_)
+    # repeated intersections would shrink the heading set to a point (the same walls are
+    # seen again and again): it keeps a minimum width, as tρ keeps a floor
+    ki = min(max(ki, kmin), FULL)
+    si = min(max(si, smin, ki), FULL)
     c1 = hq * sh * H
     c2 = hq * fq
     c3 = bq * sh
@@ -59,7 +63,7 @@ def _cell_product(hq, cq, kq, sq, bq, sh, sc, sk, ss_, low, f):  # noqa: ANN001,
 
 @njit(cache=True)
 def _update(h, c, k, s, b, cells, oh, oc, ok, os_, low, f, h_floor, b_floor, conflict,
-            gate, cols, r0, r1, c0, c1):  # noqa: ANN001, ANN202
+            gate, cols, r0, r1, c0, c1, kmin, smin):  # noqa: ANN001, ANN202
     """The product update restricted to the window rows r0..r1-1, cols c0..c1-1 (every
     cell outside it is negligible: h and b at most the window threshold)."""
     n = h.size
@@ -75,7 +79,7 @@ def _update(h, c, k, s, b, cells, oh, oc, ok, os_, low, f, h_floor, b_floor, con
     for i in range(len(cells)):
         q = cells[i]
         hh, _, _, _, _ = _cell_product(h[q], c[q], k[q], s[q], b[q], oh[i], oc[i], ok[i],
-                                       os_[i], low[i], f)
+                                       os_[i], low[i], f, kmin, smin)
         if hh > m:
             m = hh
     if m < gate:
@@ -88,7 +92,7 @@ def _update(h, c, k, s, b, cells, oh, oc, ok, os_, low, f, h_floor, b_floor, con
     for i in range(len(cells)):
         q = cells[i]
         hh, cc, kk, ss, big = _cell_product(h[q], c[q], k[q], s[q], b[q], oh[i], oc[i], ok[i],
-                                            os_[i], low[i], f)
+                                            os_[i], low[i], f, kmin, smin)
         h[q], c[q], k[q], s[q], b[q] = hh, cc, kk, ss, big
     if m <= 0.0:
         m = 1.0
@@ -123,7 +127,9 @@ def update(grid: PossibilityGrid, model: SensorModel, config: GridConfig,
                          model.cells, model.height, model.heading, model.core, model.support,
                          model.low, float(model.floor), float(config.height_floor),
                          float(config.bias_floor), float(config.conflict_to_bias),
-                         float(config.outlier_gate), cols, r0, r1, c0, c1)
+                         float(config.outlier_gate), cols, r0, r1, c0, c1,
+                         math.radians(config.heading_core_min_deg),
+                         math.radians(config.heading_support_min_deg))
     return float(m), bool(applied)
 
 
