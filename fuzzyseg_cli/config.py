@@ -225,8 +225,10 @@ class GridConfig:
     update_min_d: float = 0.10  # m, apply observations only after moving this far (AMCL-like)
     update_min_a_deg: float = 5.0  # deg, ... or after turning this much
     # --- predict (blur per applied motion)
-    blur_min: float = 0.05  # m, minimum dilation radius per predict (never sharpen by motion)
-    blur_per_m: float = 0.10  # m/m, dilation radius growth per metre travelled
+    blur_min: float = 0.01  # m, minimum position blur per predict, owed until it adds up to a
+    #   cell (never sharpen by motion alone)
+    blur_per_m: float = 0.05  # m/m, position blur per metre travelled (odometric length error
+    #   is a few %; 0.10 let corridor plateaus grow 0.6 m per metre, errors up to 1.9 m)
     heading_blur_min_deg: float = 0.5  # deg, minimum heading widening per predict
     heading_core_per_rad: float = 0.10  # rad/rad, core widening per radian turned (slip)
     heading_support_per_rad: float = 0.25  # rad/rad, support widening per radian turned (skid
