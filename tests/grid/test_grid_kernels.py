@@ -55,7 +55,13 @@ def test_predict_moves_a_peak_along_its_heading_and_blurs() -> None:
     assert abs(xs[c] - 2.05) < 0.11 and abs(ys[r] - 2.55) < 0.11  # moved 0.5 m along +y
     assert abs(out.heading[r, c] - (math.pi / 2 + 0.1)) < 1e-3  # heading rotated by Δθ
     assert out.core[r, c] > 0.02 and out.support[r, c] > 0.05  # heading widened
-    assert (out.height >= 0.99).sum() >= 9  # dilated by at least one cell each way
+    # the position blur (blur_min + blur_per_m · 0.5 m) is less than a cell: owed, not lost
+    assert out.blur_debt == pytest.approx(cfg.blur_min + cfg.blur_per_m * 0.5)
+    assert (out.height >= 0.99).sum() == 1
+    for _ in range(3):  # once the debt adds up to a cell, the peak dilates by one each way
+        out = predict(out, np.array([0.5, 0.0, 0.0]), cfg)
+    assert (out.height >= 0.99).sum() >= 9
+    assert out.blur_debt < cfg.cell_size
 
 
 def test_predict_spreads_a_vague_heading_in_every_direction() -> None:
