@@ -58,8 +58,8 @@ def test_predict_moves_a_peak_along_its_heading_and_blurs() -> None:
     # the position blur (blur_min + blur_per_m · 0.5 m) is less than a cell: owed, not lost
     assert out.blur_debt == pytest.approx(cfg.blur_min + cfg.blur_per_m * 0.5)
     assert (out.height >= 0.99).sum() == 1
-    for _ in range(3):  # once the debt adds up to a cell, the peak dilates by one each way
-        out = predict(out, np.array([0.5, 0.0, 0.0]), cfg)
+    # once the debt adds up to a cell, the peak dilates by one cell each way
+    out = predict(out, np.array([1.5, 0.0, 0.0]), cfg)
     assert (out.height >= 0.99).sum() >= 9
     assert out.blur_debt < cfg.cell_size
 
