@@ -219,6 +219,8 @@ class GridConfig:
     outlier_gate: float = 0.5  # -, an observation whose product with the belief peaks below
     #   this everywhere is an outlier and is not applied (a truly lost robot still recovers:
     #   the gate is relative to the belief, and the bias lets other cells rise)
+    lost_after: int = 15  # -, after this many outliers in a row the belief is what is wrong:
+    #   the next observation is applied regardless (a lost robot recovers)
     conflict_to_bias: float = 0.5  # -, share of the conflict (1 - max before normalising) added
     #   to every cell's bias (SPEC: all of it; half keeps one bad sonar echo from flattening
     #   a converged belief, tuned on office/lab seeds 0-2)

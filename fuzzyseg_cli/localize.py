@@ -129,6 +129,7 @@ def localize(log: Log, line_map: LineMap, config: Config,
     cycle_cpu = np.zeros(n)
     updates = 0
     rejected = 0
+    streak = 0  # observations rejected in a row
     for i in range(n):
         c0 = time.process_time()
         t = int(stamps[i])
@@ -165,8 +166,10 @@ def localize(log: Log, line_map: LineMap, config: Config,
             obs = obs.select((obs.source != SONAR) | (obs.lengths >= gcfg.sonar_min_length))
             for j in range(len(obs)):
                 window = active_window(grid, gcfg.window_threshold, gcfg.window_margin)
-                _, applied = update(grid, observer.model(obs, j, window), gcfg, window)
+                _, applied = update(grid, observer.model(obs, j, window), gcfg, window,
+                                    gate=streak < gcfg.lost_after)
                 rejected += not applied
+                streak = 0 if applied else streak + 1
             ref = pose_o.copy()
             pending = np.zeros(3)
             est = estimate(grid, gcfg)

@@ -110,7 +110,8 @@ def _update(h, c, k, s, b, cells, oh, oc, ok, os_, low, f, h_floor, b_floor, con
 
 
 def update(grid: PossibilityGrid, model: SensorModel, config: GridConfig,
-           window: tuple[int, int, int, int] | None = None) -> tuple[float, bool]:
+           window: tuple[int, int, int, int] | None = None, gate: bool = True
+           ) -> tuple[float, bool]:
     """Apply one observation to ``grid`` in place, inside ``window`` (see
     :func:`~fuzzyseg_cli.grid.belief.active_window`; default the whole grid).
 
@@ -119,6 +120,8 @@ def update(grid: PossibilityGrid, model: SensorModel, config: GridConfig,
     peaks below ``outlier_gate`` everywhere contradicts the whole belief (a segment no map
     segment explains where the robot may be, e.g. furniture missing from the map or a
     badly fused segment) and is left out, like a beam AMCL's mixture model calls random.
+    ``gate=False`` applies it regardless (the loop does so once the belief has contradicted
+    many observations in a row: then the belief, not the observations, is wrong).
     """
     rows, cols = grid.shape
     r0, r1, c0, c1 = window if window is not None else (0, rows, 0, cols)
@@ -127,7 +130,7 @@ def update(grid: PossibilityGrid, model: SensorModel, config: GridConfig,
                          model.cells, model.height, model.heading, model.core, model.support,
                          model.low, float(model.floor), float(config.height_floor),
                          float(config.bias_floor), float(config.conflict_to_bias),
-                         float(config.outlier_gate), cols, r0, r1, c0, c1,
+                         float(config.outlier_gate) if gate else 0.0, cols, r0, r1, c0, c1,
                          math.radians(config.heading_core_min_deg),
                          math.radians(config.heading_support_min_deg))
     return float(m), bool(applied)
