@@ -176,7 +176,7 @@ HEADER = ("| world | seed | walls seen | ≥ 80 % covered (mean cover) | fused s
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="bench_map", description=__doc__.split("\n")[0])
     ap.add_argument("--worlds", default="office,lab")
-    ap.add_argument("--seeds", default="1")
+    ap.add_argument("--seeds", default="1,2,3")
     ap.add_argument("--duration", type=float, default=120.0)
     ap.add_argument("--no-docs", action="store_true", help="print only, write nothing")
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
