@@ -178,6 +178,11 @@ class FusionConfig:
     global_min_obs: int = 3  # -, keep only segments fused from >= this many extractions
     global_min_k: int = 20  # -, and from >= this many readings
     global_min_length: float = 0.3  # m, and at least this long
+    global_sonar_layer: bool = True  # -, also fuse sonar-only segments among themselves and
+    # keep what no collinear laser wall covers as glass: in the joint fusion a laser wall
+    # collinear with a window absorbed the pane's sonar segments (laser ends win)
+    global_sonar_margin: float = 0.3  # m, a laser wall also covers this much past its ends:
+    # the 25° cone smears a wall end by r·tan(12.5°), ~0.2-0.6 m at 1-3 m range
 
 
 @dataclass
@@ -202,6 +207,8 @@ class GridConfig:
     #   independent evidence; a collapsed heading set loses the true pose on the next slip)
     heading_core_map_deg: float = 1.0  # deg, added core of induced headings (map imprecision)
     heading_support_map_deg: float = 4.0  # deg, added support of induced headings
+    cell_spread: float = 1.0  # -, share of the cell's half-diagonal added to tρ: how far
+    #   from its cell's mass position the robot may be
     extent_margin_rel: float = 0.1  # m/m, ... plus this share of the observed length: a
     #   segment fused along a 16 m corridor wall grew 0.9 m past it with odometric drift
     extent_margin: float = 0.8  # m, observed endpoints may overhang the map segment this much

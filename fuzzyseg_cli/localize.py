@@ -166,7 +166,7 @@ def localize(log: Log, line_map: LineMap, config: Config,
             obs = obs.select((obs.source != SONAR) | (obs.lengths >= gcfg.sonar_min_length))
             for j in range(len(obs)):
                 window = active_window(grid, gcfg.window_threshold, gcfg.window_margin)
-                _, applied = update(grid, observer.model(obs, j, window), gcfg, window,
+                _, applied = update(grid, observer.model(obs, j, window, grid), gcfg, window,
                                     gate=streak < gcfg.lost_after)
                 rejected += not applied
                 streak = 0 if applied else streak + 1

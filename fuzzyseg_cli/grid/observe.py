@@ -278,7 +278,8 @@ def build_band_index(grid: PossibilityGrid, line_map: LineMap, config: GridConfi
 @njit(cache=True)
 def _sensor_model(off, cell, dist, side, phi, start, unit, length, bbox, rho_extra, theta_extra,
                   x0, y0, cs, cols, rho_o, theta_o, tr, k_th, s_th, ends_b, margin,
-                  s_h, s_c, s_k, s_s, s_low, touched, r0, r1, c0, c1):  # noqa: ANN001, ANN202
+                  s_h, s_c, s_k, s_s, s_low, touched, r0, r1, c0, c1,
+                  off_x, off_y, spread):  # noqa: ANN001, ANN202
     """Fill the scratch arrays with the union over map segments; returns the touched count."""
     n = 0
     half = 0.5 * cs
@@ -288,14 +289,15 @@ def _sensor_model(off, cell, dist, side, phi, start, unit, length, bbox, rho_ext
             continue
         if bbox[j, 0] >= r1 or bbox[j, 1] <= r0 or bbox[j, 2] >= c1 or bbox[j, 3] <= c0:
             continue  # no cell of this band lies in the window
-        ta = tr[0] + rho_extra[j, 0] - half * (abs(math.cos(phi[j])) + abs(math.sin(phi[j])))
-        td = tr[3] + rho_extra[j, 3] + half * (abs(math.cos(phi[j])) + abs(math.sin(phi[j])))
-        grow = half * (abs(math.cos(phi[j])) + abs(math.sin(phi[j])))
+        reach = half * (abs(math.cos(phi[j])) + abs(math.sin(phi[j])))  # centre to corner
+        grow = spread * reach  # the robot may be anywhere near its cell's mass
+        ta = tr[0] + rho_extra[j, 0] - grow
+        td = tr[3] + rho_extra[j, 3] + grow
         tb = tr[1] + rho_extra[j, 1] - grow
         tc = tr[2] + rho_extra[j, 2] + grow
-        band = dist[lo_i:hi_i]
-        i0 = lo_i + np.searchsorted(band, rho_o + ta)
-        i1 = lo_i + np.searchsorted(band, rho_o + td, side="right")
+        band = dist[lo_i:hi_i]  # distances of cell centres: search a cell's reach wider
+        i0 = lo_i + np.searchsorted(band, rho_o + ta - reach)
+        i1 = lo_i + np.searchsorted(band, rho_o + td + reach, side="right")
         kj = k_th + theta_extra[j, 0]
         sj = s_th + theta_extra[j, 1]
         for i in range(i0, i1):
@@ -304,7 +306,10 @@ def _sensor_model(off, cell, dist, side, phi, start, unit, length, bbox, rho_ext
             qc = q - qr * cols
             if qr < r0 or qr >= r1 or qc < c0 or qc >= c1:
                 continue
-            e = dist[i] - rho_o
+            # distance from the cell's mass (its sub-cell position), not its centre
+            mx, my = off_x[q] * cs, off_y[q] * cs
+            d_mass = abs(side[i] * dist[i] + mx * math.cos(phi[j]) + my * math.sin(phi[j]))
+            e = d_mass - rho_o
             if e < tb:
                 mu = (e - ta) / max(tb - ta, 1e-12)
             elif e > tc:
@@ -315,8 +320,8 @@ def _sensor_model(off, cell, dist, side, phi, start, unit, length, bbox, rho_ext
                 continue
             psi = phi[j] + math.pi if side[i] > 0 else phi[j]
             th = wrap(psi - theta_o)
-            x = x0 + (q % cols + 0.5) * cs
-            y = y0 + (q // cols + 0.5) * cs
+            x = x0 + (q % cols + 0.5) * cs + mx
+            y = y0 + (q // cols + 0.5) * cs + my
             ct, st = math.cos(th), math.sin(th)
             ok = True
             for m in range(2):
@@ -359,13 +364,20 @@ class Observer:
         self._k = np.zeros(ncell, np.float32)
         self._s = np.zeros(ncell, np.float32)
         self._low = np.zeros(ncell, np.float32)
+        self._zero_offsets = np.zeros(ncell, np.float32)
         self._touched = np.zeros(ncell, np.int32)
 
     def model(self, segs: FuzzySegments, i: int,
-              window: tuple[int, int, int, int] | None = None) -> SensorModel:
+              window: tuple[int, int, int, int] | None = None,
+              grid: PossibilityGrid | None = None) -> SensorModel:
         """S(·|r) of row ``i`` of ``segs`` (frame ``base_link``), evaluated in ``window``
-        (rows r0..r1-1, cols c0..c1-1; default the whole grid)."""
+        (rows r0..r1-1, cols c0..c1-1; default the whole grid). With ``grid``, distances
+        are taken from each cell's mass position (its sub-cell offset) instead of its centre."""
         r0, r1, c0, c1 = window if window is not None else (0, self.shape[0], 0, self.shape[1])
+        if grid is not None:
+            off_x, off_y = grid.offset_x, grid.offset_y
+        else:
+            off_x = off_y = self._zero_offsets
         cfg = self.config
         band = self.sonar if int(segs.source[i]) == SONAR else self.laser
         t = np.asarray(segs.t_rho[i], float)
@@ -383,7 +395,8 @@ class Observer:
                           float(k_th), float(s_th), ends_b,
                           float(cfg.extent_margin + cfg.extent_margin_rel * segs.lengths[i]),
                           self._h, self._c, self._k, self._s, self._low, self._touched,
-                          r0, r1, c0, c1)
+                          r0, r1, c0, c1, off_x.reshape(-1), off_y.reshape(-1),
+                          float(cfg.cell_spread))
         cells = self._touched[:n].copy()
         out = SensorModel(cells, self._h[cells].copy(), self._c[cells].copy(),
                           self._k[cells].copy(), self._s[cells].copy(),

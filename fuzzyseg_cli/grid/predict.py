@@ -86,7 +86,7 @@ def _shift(h, c, k, s, b, ox, oy, rows, cols, cs, dx, dy, dth, h_floor,
 @njit(cache=True)
 def _dilate_1d(h, c, k, s, ox, oy, radius, axis, r0, r1, c0, c1):  # noqa: ANN001, ANN202
     """Flat grey-scale dilation along one axis, carrying the maximum's heading set; a cell
-    that takes a neighbour's value takes its mass position too, clipped into the cell.
+    that takes a neighbour's value is a new hypothesis at its own centre.
     Only cells in rows r0..r1-1, cols c0..c1-1 are computed."""
     rows, cols = h.shape
     oh, oc, ok, os_ = h.copy(), c.copy(), k.copy(), s.copy()
@@ -101,8 +101,7 @@ def _dilate_1d(h, c, k, s, ox, oy, radius, axis, r0, r1, c0, c1):  # noqa: ANN00
                 if best != q:
                     oh[r, q], oc[r, q] = h[r, best], c[r, best]
                     ok[r, q], os_[r, q] = k[r, best], s[r, best]
-                    nox[r, q] = min(max(best + ox[r, best] - q, -0.5), 0.5)
-                    noy[r, q] = oy[r, best]
+                    nox[r, q], noy[r, q] = 0.0, 0.0  # a new hypothesis at this cell
     else:
         for r in range(r0, r1):
             for q in range(c0, c1):
@@ -113,8 +112,7 @@ def _dilate_1d(h, c, k, s, ox, oy, radius, axis, r0, r1, c0, c1):  # noqa: ANN00
                 if best != r:
                     oh[r, q], oc[r, q] = h[best, q], c[best, q]
                     ok[r, q], os_[r, q] = k[best, q], s[best, q]
-                    noy[r, q] = min(max(best + oy[best, q] - r, -0.5), 0.5)
-                    nox[r, q] = ox[best, q]
+                    nox[r, q], noy[r, q] = 0.0, 0.0
     return oh, oc, ok, os_, nox, noy
 
 
