@@ -45,6 +45,8 @@ DIST_TOL = 0.15  # m
 EXT_TOL = 0.05  # m
 SAMPLE = 0.02  # m
 MIN_MATCH = 0.10  # m
+SONAR_BIN = 0.25  # m, sonar echoes are sparse (4 Hz, ~0.1 m apart along a wall per transducer)
+SONAR_MIN_HITS = 2
 
 TARGETS = {"coverage": 0.80, "per_wall": 1.5, "rho_rms": 0.03, "theta_rms_deg": 1.0,
            "unmatched": 0.10}
@@ -78,7 +80,37 @@ def laser_hits(log, world) -> np.ndarray:
     return out
 
 
-def evaluate(m, world, hits) -> dict:
+def sonar_echoes(log, world, range_threshold: float) -> list[np.ndarray]:
+    """Per true wall, the along-wall coordinates [m] of the sonar echoes it returned.
+
+    An echo: a reading below ``range_threshold`` (the extractor's ``sonar.range_threshold``)
+    whose point on the transducer's axis (ground-truth pose) lies ≤ ``DIST_TOL`` from the
+    wall's line and within its extent ± ``EXT_TOL``: the points the sonar extractor gets.
+    """
+    from fuzzyseg_cli.fusion import _interp_poses
+
+    son = log.sonar
+    pose, inside = _interp_poses(log.ground_truth, son.stamps_ns)
+    mt = np.asarray(son.mounts, float)[son.sensor]
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    sp = np.stack([pose[:, 0] + c * mt[:, 0] - s * mt[:, 1],
+                   pose[:, 1] + s * mt[:, 0] + c * mt[:, 1], pose[:, 2] + mt[:, 2]], 1)
+    r = np.asarray(son.ranges, float)
+    ok = inside & np.isfinite(r) & (r < range_threshold) & (r < son.max_range)
+    pts = sp[ok, :2] + r[ok, None] * np.stack([np.cos(sp[ok, 2]), np.sin(sp[ok, 2])], 1)
+    out = []
+    for w in range(len(world)):
+        d = world.ends[w] - world.starts[w]
+        ell = np.linalg.norm(d)
+        u = d / ell
+        rel = pts - world.starts[w]
+        along, perp = rel @ u, rel @ np.array([-u[1], u[0]])
+        sel = (np.abs(perp) <= DIST_TOL) & (along >= -EXT_TOL) & (along <= ell + EXT_TOL)
+        out.append(along[sel])
+    return out
+
+
+def evaluate(m, world, hits, echoes=None) -> dict:
     """The metrics of fused map ``m`` against ``world`` (see the module docstring)."""
     W = len(world)
     wd = world.ends - world.starts
@@ -122,9 +154,17 @@ def evaluate(m, world, hits) -> dict:
     cov = np.array([(covered[w] & seen_bins[w]).sum() / max(seen_bins[w].sum(), 1)
                     for w in range(W)])
     glass = np.flatnonzero(world.materials == "glass")
-    glass_cov = []
+    glass_cov, sonar_seen, sonar_cov = [], [], []
     for w in glass:
         glass_cov.append(covered[w].mean())
+        nb = len(covered[w])
+        e = np.zeros(0) if echoes is None else echoes[w]
+        hit = np.bincount(np.clip((e / SONAR_BIN).astype(int), 0, nb - 1), minlength=nb)
+        sb = np.repeat(hit >= SONAR_MIN_HITS, int(round(SONAR_BIN / BIN)))[:nb]  # on 5 cm bins
+        sb = np.concatenate([sb, np.zeros(nb - len(sb), bool)])
+        sonar_seen.append(sb.sum() * BIN)
+        sonar_cov.append((covered[w] & sb).sum() / max(sb.sum(), 1))
+    visible = [s >= MIN_SEEN for s in sonar_seen]
     rho_off, th_off = np.array(rho_off), np.array(th_off)
     return {
         "walls_seen": int(seen.sum()),
@@ -139,7 +179,14 @@ def evaluate(m, world, hits) -> dict:
         "glass_walls": len(glass),
         "glass_seen": int(sum(c >= 0.5 for c in glass_cov)),
         "glass_cov": [float(c) for c in glass_cov],
+        "glass_sonar_seen": [float(x) for x in sonar_seen],
+        "glass_sonar_cov": [float(c) for c in sonar_cov],
+        "glass_visible": int(sum(visible)),
+        "glass_seen_visible": int(sum(v and c >= 0.5
+                                      for v, c in zip(visible, sonar_cov, strict=True))),
         "sonar_only": int((m.materials == "glass").sum()),
+        "wall_cov": cov,
+        "wall_seen": seen,
     }
 
 
@@ -156,7 +203,8 @@ def run(world_name: str, seed: int, duration: float, sensors=("laser", "sonar"))
     t0 = time.perf_counter()
     m = build_global_map(log, log.ground_truth, cfg, sensors)
     wall = time.perf_counter() - t0
-    res = evaluate(m, world, laser_hits(log, world))
+    res = evaluate(m, world, laser_hits(log, world),
+                   sonar_echoes(log, world, cfg.sonar.range_threshold))
     res.update(world=world_name, seed=seed, map_s=wall, scans=len(log.scans))
     return res, m, world
 
@@ -165,12 +213,14 @@ def _row(r: dict) -> str:
     return (f"| {r['world']} | {r['seed']} | {r['walls_seen']} | {r['coverage']:.0%} "
             f"({r['mean_cov']:.0%}) | {r['per_wall']:.2f} | {100 * r['rho_rms']:.1f} | "
             f"{r['theta_rms_deg']:.2f} | {r['unmatched']:.1%} | {r['segments']} | "
-            f"{r['glass_seen']}/{r['glass_walls']} ({r['sonar_only']}) | {r['map_s']:.1f} |")
+            f"{r['glass_seen']}/{r['glass_walls']} ({r['sonar_only']}) | "
+            f"{r['glass_seen_visible']}/{r['glass_visible']} | {r['map_s']:.1f} |")
 
 
 HEADER = ("| world | seed | walls seen | ≥ 80 % covered (mean cover) | fused segs / wall | "
           "ρ rms [cm] | θ rms [°] | unmatched length | segments | glass seen (sonar-only segs)"
-          " | map time [s] |\n|---|---|---|---|---|---|---|---|---|---|---|")
+          " | sonar-visible glass seen | map time [s] |\n"
+          "|---|---|---|---|---|---|---|---|---|---|---|---|")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -201,9 +251,13 @@ def main(argv: list[str] | None = None) -> int:
     print("targets met" if ok else "targets NOT met")
     if not args.no_docs:
         doc = (DOC_HEAD.format(duration=args.duration, seeds=args.seeds) + table + "\n\n"
-               + DOC_TAIL + "\n".join(f"* {r['world']} seed {r['seed']}: glass wall coverage "
-                                      f"{', '.join(f'{c:.0%}' for c in r['glass_cov'])}"
-                                      for r in rows) + "\n")
+               + DOC_TAIL + "\n".join(
+                   f"* {r['world']} seed {r['seed']}: glass walls "
+                   + "; ".join(f"{c:.0%} of the length covered, sonar echoes on {e:.2f} m "
+                               f"({sc:.0%} of it covered)" for c, e, sc in
+                               zip(r['glass_cov'], r['glass_sonar_seen'], r['glass_sonar_cov'],
+                                   strict=True))
+                   for r in rows) + "\n")
         write_text_atomic(DOCS / "map-benchmark.md", doc)
         print(f"wrote {DOCS / 'map-benchmark.md'}")
     return 0 if ok else 1
@@ -241,6 +295,12 @@ Targets: walls the laser saw that are ≥ 80 % covered ≥ 80 %; fused segments 
 * **unmatched length**: the share of the total fused length whose points match no wall.
 * **glass seen**: glass walls matched over ≥ 50 % of their length; in brackets the number
   of sonar-only (`glass`) segments in the map.
+* **sonar-visible glass seen** (added with the sonar layer): a glass wall is sonar-visible
+  when ≥ 0.5 m of it lies in 25 cm bins holding ≥ 2 sonar echoes (readings below
+  `sonar.range_threshold` = 3 m whose point on the transducer axis, ground-truth pose, is
+  ≤ 0.15 m from the pane and within its extent ± 0.05 m): the sonar only returns from a
+  pane it faces within ~8° and 3 m. Counted: sonar-visible panes whose echoed part is
+  ≥ 50 % covered by matching fused segments. The column before keeps the old definition.
 
 ## Results
 
@@ -260,6 +320,18 @@ grey: the true map).
   chained parallel faces 20 cm apart (ρ rms 2.3 cm → 0.4 cm; both measured with the
   laser extractor of the time, `laser.n_min = 6`). Sonar-only segments still
   fuse by the paper's rule, which is how glass walls appear.
+* **Sonar layer for glass** (`fusion.global_sonar_layer`, `global_sonar_margin = 0.3` m): the
+  panes in both worlds continue a laser wall on the same line (office y = 3.8 m, x = 10 m;
+  lab y = 14 m), so in the joint fusion the laser wall absorbed the pane's sonar segments
+  and, the laser dominating, dropped their extent (office y = 3.8 m: 84-118 sonar
+  extractions on the pane, none left in the map). Sonar-only segments are now also fused
+  among themselves; the map's `glass` segments are what of them no collinear laser wall
+  (grown 0.3 m at its ends for the cone's smear) covers. Office pane y = 3.8 m: 0-74 % → 84 %
+  covered, every seed.
+* **Map extraction with `laser.n_min = 6`** (`fusion.global_laser_n_min`): lab seed 2 missed
+  five box faces 0.5-0.7 m wide that the laser saw only from 4-7 m, with 4-9 points a scan
+  (1° beams) against `n_min = 10`. 6 recovers three (coverage 78 % → 91 %); two 0.5 m faces
+  never had more than 5 points in one scan and stay unmapped. The localizer keeps 10.
 * **Sparse segments are not fused in** (`fusion.max_spacing = 0.5` m): a segment whose
   readings average more than 0.5 m apart (a grazing laser view joining far points) says
   little about its extent.

@@ -183,6 +183,9 @@ class FusionConfig:
     # collinear with a window absorbed the pane's sonar segments (laser ends win)
     global_sonar_margin: float = 0.3  # m, a laser wall also covers this much past its ends:
     # the 25° cone smears a wall end by r·tan(12.5°), ~0.2-0.6 m at 1-3 m range
+    global_laser_n_min: int = 6  # -, laser.n_min for the map's extraction: 0.5-0.7 m box faces
+    # seen only from 4-7 m give 5-9 points a scan (1° beams), never laser.n_min = 10; the map
+    # averages hundreds of views and drops what fewer than global_min_obs scans back
 
 
 @dataclass

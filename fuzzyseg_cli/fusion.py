@@ -18,6 +18,7 @@ Source of a fused segment: ``LASER`` if either part is laser-backed, else ``SONA
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -389,16 +390,68 @@ def _interp_poses(track, stamps_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return out, (q >= t[0]) & (q <= t[-1])
 
 
+def _clip_by_laser(sonar: FuzzySegments, laser: FuzzySegments, config: FusionConfig
+                   ) -> FuzzySegments:
+    """The parts of sonar-only ``sonar`` segments that no collinear ``laser`` segment covers.
+
+    A laser segment collinear with a sonar one (the collinearity test of :func:`collinear_pairs`)
+    covers its projection on the sonar line, grown by ``global_sonar_margin`` [m] at both ends
+    (the sonar cone smears a wall's end). What is left of each sonar segment becomes pieces
+    on its line with its ``tρ``, ``k`` shared by length and ``tθ`` by eq. 4; pieces shorter
+    than ``global_min_length`` [m] are dropped. Same frame for both inputs.
+    """
+    ns, nl = len(sonar), len(laser)
+    if ns == 0 or nl == 0:
+        return sonar
+    both = FuzzySegments.concat([sonar, laser])
+    I = np.repeat(np.arange(ns), nl)
+    J = ns + np.tile(np.arange(nl), ns)
+    ok, _ = _match_scores(both, I, J, config)
+    ok = ok.reshape(ns, nl)
+    pieces: list[FuzzySegments] = []
+    for i in range(ns):
+        p, q = sonar.start[i], sonar.end[i]
+        ell = float(np.linalg.norm(q - p))
+        u = (q - p) / max(ell, 1e-12)
+        free = [(0.0, ell)]
+        for j in np.flatnonzero(ok[i]):
+            a = float((laser.start[j] - p) @ u)
+            b = float((laser.end[j] - p) @ u)
+            lo = min(a, b) - config.global_sonar_margin
+            hi = max(a, b) + config.global_sonar_margin
+            free = [(x0, x1) for s0, s1 in free
+                    for x0, x1 in ((s0, min(s1, lo)), (max(s0, hi), s1)) if x1 > x0]
+        for s0, s1 in free:
+            if s1 - s0 < config.global_min_length:
+                continue
+            piece = sonar.select(np.array([i]))
+            piece.start = (p + s0 * u)[None]
+            piece.end = (p + s1 * u)[None]
+            piece.k = np.maximum(np.round(piece.k * (s1 - s0) / max(ell, 1e-12)), 1
+                                 ).astype(sonar.k.dtype)
+            piece.t_theta = theta_from_rho(piece.t_rho, piece.lengths)
+            pieces.append(piece)
+    return FuzzySegments.concat(pieces) if pieces else FuzzySegments.empty()
+
+
 def build_global_map(log, poses, config: Config, sensors: tuple[str, ...] = ("laser", "sonar"),
                      progress: Callable[[int, int], None] | None = None) -> LineMap:
     """One fuzzy segment map of the whole log, in ``map`` (``fuzzyseg map``).
 
     ``log`` is a :class:`records.Log`; ``poses`` a :class:`records.PoseTrack` of base_link in
-    ``map`` (ground truth, odometry or an estimate). Every extraction's segments are placed
-    with the pose interpolated at its stamp, widened by the placement trapezoid
-    (``place_core``, ``place_support``), and fused incrementally into the map. Kept at the
-    end: segments from ≥ ``global_min_obs`` extractions, ≥ ``global_min_k`` readings and
-    ≥ ``global_min_length`` long. Materials: ``wall`` laser-backed, ``glass`` sonar only.
+    ``map`` (ground truth, odometry or an estimate). Laser segments are extracted with
+    ``laser.n_min = global_laser_n_min`` (the rest of ``config`` as given). Every
+    extraction's segments are placed with the pose interpolated at its stamp, widened by
+    the placement trapezoid (``place_core``, ``place_support``), and fused incrementally
+    into the map. Kept at the end: segments from ≥ ``global_min_obs`` extractions,
+    ≥ ``global_min_k`` readings and ≥ ``global_min_length`` long. Materials: ``wall``
+    laser-backed, ``glass`` sonar only.
+
+    With ``global_sonar_layer`` the sonar-only segments are also fused among themselves in a
+    layer of their own; the map's ``glass`` segments are that layer's supported segments
+    minus what the collinear laser-backed segments cover (see :func:`_clip_by_laser`). In
+    the joint fusion a laser wall collinear with a glass pane (a window in a wall) absorbs
+    the pane's sonar evidence and, as the laser dominates, drops its extent.
     """
     from .segments import segments_from_log
 
@@ -411,12 +464,27 @@ def build_global_map(log, poses, config: Config, sensors: tuple[str, ...] = ("la
         if progress is not None:
             progress(done, 2 * total)
 
-    stamps, laser, sonar = segments_from_log(log, config, sensors=sensors, progress=extracting)
+    ext_config = dataclasses.replace(
+        config, laser=dataclasses.replace(config.laser, n_min=cfg.global_laser_n_min))
+    stamps, laser, sonar = segments_from_log(log, ext_config, sensors=sensors,
+                                             progress=extracting)
     n_total = len(stamps)
     pose_at, inside = _interp_poses(poses, stamps)
     place_t = fuzzy.centred(cfg.place_core, cfg.place_support)
-    m = FuzzySegments.empty()
-    obs = np.zeros(0, dtype=np.int64)
+
+    def fuse_in(m: FuzzySegments, obs: np.ndarray, placed: FuzzySegments
+                ) -> tuple[FuzzySegments, np.ndarray]:
+        both = FuzzySegments.concat([m, placed])
+        active = np.concatenate([np.zeros(len(m), bool), np.ones(len(placed), bool)])
+        cnt = np.concatenate([obs, np.ones(len(placed), dtype=np.int64)])
+        m, vals = _fuse_all_tracked(both, cfg, {"obs": (cnt, "sum")}, active=active,
+                                    k_cap=cfg.global_k_cap)
+        return m, vals["obs"]
+
+    # m: laser and sonar fused together (laser dominates); glass: sonar-only segments fused
+    # among themselves, so that a laser wall collinear with a glass pane cannot absorb it
+    m, obs = FuzzySegments.empty(), np.zeros(0, dtype=np.int64)
+    glass, glass_obs = FuzzySegments.empty(), np.zeros(0, dtype=np.int64)
     for i in range(n_total):
         segs = FuzzySegments.concat([laser[i], sonar[i]])
         segs = segs.select(_dense_enough(segs, cfg))
@@ -424,17 +492,21 @@ def build_global_map(log, poses, config: Config, sensors: tuple[str, ...] = ("la
             placed = transform_segments(segs, pose_at[i])
             placed.t_rho = placed.t_rho + place_t
             placed.t_theta = theta_from_rho(placed.t_rho, placed.lengths)
-            both = FuzzySegments.concat([m, placed])
-            active = np.concatenate([np.zeros(len(m), bool), np.ones(len(placed), bool)])
-            cnt = np.concatenate([obs, np.ones(len(placed), dtype=np.int64)])
-            m, vals = _fuse_all_tracked(both, cfg, {"obs": (cnt, "sum")}, active=active,
-                                        k_cap=cfg.global_k_cap)
-            obs = vals["obs"]
+            m, obs = fuse_in(m, obs, placed)
+            if cfg.global_sonar_layer and np.any(placed.source != LASER):
+                glass, glass_obs = fuse_in(glass, glass_obs, placed.select(placed.source != LASER))
         if progress is not None:
             progress(n_total + i + 1, 2 * n_total)
-    keep = ((obs >= cfg.global_min_obs) & (m.k >= cfg.global_min_k)
-            & (m.lengths >= cfg.global_min_length))
-    m = m.select(keep)
+
+    def supported(m: FuzzySegments, obs: np.ndarray) -> np.ndarray:
+        return ((obs >= cfg.global_min_obs) & (m.k >= cfg.global_min_k)
+                & (m.lengths >= cfg.global_min_length))
+
+    m = m.select(supported(m, obs))
+    if cfg.global_sonar_layer:
+        walls = m.select(m.source == LASER)
+        glass = _clip_by_laser(glass.select(supported(glass, glass_obs)), walls, cfg)
+        m = FuzzySegments.concat([walls, glass])
     if len(m) == 0:
         raise FuzzysegError("map: no segment has enough support (try other sensors or poses)")
     return segments_to_line_map(m, poses.frame_id or "map")

@@ -237,3 +237,24 @@ def test_global_map_of_a_short_simulated_log_lies_on_the_true_walls(tmp_path):
     assert near / total > 0.9
     with pytest.raises(FuzzysegError):
         build_global_map(log, PoseTrack(np.zeros(1, np.int64), np.zeros((1, 3))), cfg)
+
+
+def test_global_map_keeps_a_window_pane_that_continues_a_laser_wall():
+    # a wall y = 0 for x in [0, 3] (laser) continued by a glass pane x in [3, 5] (sonar only):
+    # the sonar trace covering both must survive as glass along the pane only
+    from fuzzyseg_cli.fusion import _clip_by_laser
+
+    rng = np.random.default_rng(3)
+    laser = wall_segment((0.0, 0.0), (3.0, 0.0), rng=rng)
+    sonar = wall_segment((1.0, 0.0), (5.0, 0.0), noise=0.03, n=40, rng=rng, source=SONAR)
+    # the joint fusion (laser dominates) drops the pane: one laser segment ending at x = 3
+    joint = fuse_all(cat(laser, sonar), CFG)
+    assert len(joint) == 1 and max(joint.start[0, 0], joint.end[0, 0]) < 3.1
+    glass = _clip_by_laser(sonar, laser, CFG)
+    assert len(glass) == 1 and np.all(glass.source == SONAR)
+    xs = sorted([glass.start[0, 0], glass.end[0, 0]])
+    assert xs == pytest.approx([3.0 + CFG.global_sonar_margin, 5.0], abs=0.05)
+    assert 0 < glass.k[0] < sonar.k[0]
+    # a parallel laser wall 1 m away covers nothing of it
+    other = wall_segment((0.0, 1.0), (5.0, 1.0), rng=rng)
+    assert len(_clip_by_laser(sonar, other, CFG)) == 1
