@@ -11,12 +11,12 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from ..errors import FuzzysegError
 from .atomic import write_text_atomic
+from .files import read_text
 
 FORMAT = "fuzzyseg.line_map/1"
 MATERIALS = ("wall", "glass", "dark")
@@ -144,14 +144,7 @@ def line_map_from_json(text: str, source: str = "line map") -> LineMap:
 
 def load_line_map(path: str | os.PathLike[str]) -> LineMap:
     """Read a line map JSON file."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FuzzysegError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FuzzysegError(f"{path}: cannot read line map ({exc})") from None
-    return line_map_from_json(text, str(path))
+    return line_map_from_json(read_text(path, "line map"), str(path))
 
 
 def save_line_map(line_map: LineMap, path: str | os.PathLike[str]) -> None:

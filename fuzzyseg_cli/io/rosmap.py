@@ -35,6 +35,7 @@ import numpy as np
 
 from ..errors import FuzzysegError
 from ..segments.fit import fit_line, iterative_end_point_fit
+from .files import read_text
 from .linemap import LineMap, load_line_map
 
 MAP_SAVER_UNKNOWN = 205  # -, the pixel value map_saver writes for unknown cells
@@ -368,12 +369,7 @@ def load_ros_map(yaml_path: str | os.PathLike[str], *, delta_max: float = 0.05, 
     ``min_length`` [m]: shorter lines are dropped. Frame ``map``, metres.
     """
     path = Path(yaml_path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FuzzysegError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FuzzysegError(f"{path}: unreadable YAML ({exc})") from None
+    text = read_text(path, "map YAML")
     meta = _parse_yaml(text, str(path))
     for key in ("image", "resolution", "origin"):
         if key not in meta:

@@ -31,6 +31,7 @@ import numpy as np
 
 from ..errors import FuzzysegError
 from ..io.atomic import atomic_path
+from ..io.files import read_text
 from ..records import LocalizationRun, PoseTrack
 
 TWO_PI = 2.0 * math.pi
@@ -386,12 +387,7 @@ def read_tum(path: str | os.PathLike[str]) -> PoseTrack:
     Lines are sorted by time. Malformed lines raise :class:`FuzzysegError` naming the line.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FuzzysegError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FuzzysegError(f"{path}: cannot read TUM trajectory ({exc})") from None
+    text = read_text(path, "TUM trajectory")
     stamps: list[int] = []
     rows: list[tuple[float, float, float]] = []
     for lineno, line in enumerate(text.splitlines(), start=1):

@@ -30,6 +30,7 @@ from scipy.sparse import csgraph
 
 from ..config import SimConfig
 from ..errors import FuzzysegError
+from ..io.files import read_text
 from ..io.linemap import LineMap
 
 
@@ -270,12 +271,7 @@ def plan_route(world: LineMap, config: SimConfig, waypoints: np.ndarray,
 def load_route(path: str | os.PathLike[str]) -> np.ndarray:
     """Waypoints (N, 2) [m] from a JSON ``{"waypoints": [[x, y], ...]}`` or an ``x,y`` CSV."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FuzzysegError(f"{path}: no such route file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FuzzysegError(f"{path}: cannot read route ({exc})") from None
+    text = read_text(path, "route")
     rows: list[list[float]] = []
     if text.lstrip().startswith("{"):
         try:
