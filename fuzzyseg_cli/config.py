@@ -212,8 +212,11 @@ class GridConfig:
     heading_support_map_deg: float = 4.0  # deg, added support of induced headings
     cell_spread: float = 1.0  # -, share of the cell's half-diagonal added to tρ: how far
     #   from its cell's mass position the robot may be
-    extent_margin_rel: float = 0.1  # m/m, ... plus this share of the observed length: a
-    #   segment fused along a 16 m corridor wall grew 0.9 m past it with odometric drift
+    observation_range: float = 8.0  # m, observed segments are cut to this distance from the
+    #   robot: a segment fused along a long wall carries the drift of that walk at its far
+    #   end (0 = no cut)
+    extent_margin_rel: float = 0.0  # m/m, ... plus this share of the observed length (0: the
+    #   observation_range cut already removes the drifted far ends of long segments)
     extent_margin: float = 0.8  # m, observed endpoints may overhang the map segment this much
     #   (fused local-map segments overshoot corners and doorways by up to ~0.5 m)
     collinear_gap: float = 1.2  # m, the extent check spans collinear map segments this close

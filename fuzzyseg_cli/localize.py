@@ -56,6 +56,33 @@ def interpolate_odometry(log: Log, stamps_ns: np.ndarray) -> tuple[np.ndarray, n
     return poses, odometer
 
 
+def clip_to_range(segs: FuzzySegments, radius: float) -> FuzzySegments:
+    """Segments (``base_link``) cut to the part within ``radius`` [m] of the robot.
+
+    A local-map segment fused along a long wall carries the odometric drift of that walk
+    at its far end; only the part near the robot places its extent well. The line (ρ, θ,
+    tρ, tθ) is kept; segments wholly beyond ``radius`` are dropped.
+    """
+    if radius <= 0 or len(segs) == 0:
+        return segs
+    s, e = segs.start, segs.end
+    d = e - s
+    a = (d * d).sum(axis=1)
+    b = 2.0 * (s * d).sum(axis=1)
+    c = (s * s).sum(axis=1) - radius * radius
+    disc = b * b - 4.0 * a * c
+    ok = (disc >= 0.0) & (a > 0.0)
+    root = np.sqrt(np.where(ok, disc, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t0 = np.clip((-b - root) / (2.0 * a), 0.0, 1.0)
+        t1 = np.clip((-b + root) / (2.0 * a), 0.0, 1.0)
+    ok &= t1 > t0
+    out = segs.select(ok)
+    out.start = s[ok] + t0[ok, None] * d[ok]
+    out.end = s[ok] + t1[ok, None] * d[ok]
+    return out
+
+
 def _moved_box(est: tuple, pending: np.ndarray) -> tuple:
     """The estimate moved by the robot-frame increment ``pending`` not yet in the grid."""
     pose, rel, conv, bx, by, bt = est
@@ -164,6 +191,7 @@ def localize(log: Log, line_map: LineMap, config: Config,
             obs = local_map.observations(pose_o)
             # short sonar segments are mostly echoes off corners and door edges
             obs = obs.select((obs.source != SONAR) | (obs.lengths >= gcfg.sonar_min_length))
+            obs = clip_to_range(obs, gcfg.observation_range)
             for j in range(len(obs)):
                 window = active_window(grid, gcfg.window_threshold, gcfg.window_margin)
                 _, applied = update(grid, observer.model(obs, j, window, grid), gcfg, window,

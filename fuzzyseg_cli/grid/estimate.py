@@ -82,9 +82,12 @@ def estimate(grid: PossibilityGrid, config: GridConfig
     bmax = float(grid.bias.max())
     top = h >= config.peak_threshold * max(hmax, 1e-12)
     # the region of highest possibility: the connected blob of top cells holding the maximum
-    labels, _ = ndimage.label(top, structure=np.ones((3, 3), bool))
+    # (cells up to one cell apart belong to one blob: a plateau one cell wide along a
+    # corridor dips below the threshold here and there without being two hypotheses)
+    labels, _ = ndimage.label(ndimage.binary_dilation(top, np.ones((3, 3), bool)),
+                              structure=np.ones((3, 3), bool))
     r_max, c_max = np.unravel_index(int(np.argmax(h)), h.shape)
-    rr, cc = np.nonzero(labels == labels[r_max, c_max])
+    rr, cc = np.nonzero(top & (labels == labels[r_max, c_max]))
     w = h[rr, cc].astype(float)
     px = xs[cc] + cs * grid.offset_x[rr, cc]
     py = ys[rr] + cs * grid.offset_y[rr, cc]

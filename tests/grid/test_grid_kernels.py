@@ -158,3 +158,22 @@ def test_update_gate() -> None:
     assert not moved_enough(np.array([0.05, 0.0, 0.02]), cfg)
     assert moved_enough(np.array([0.08, 0.08, 0.0]), cfg)
     assert moved_enough(np.array([0.0, 0.0, math.radians(6)]), cfg)
+
+
+def test_estimate_takes_a_gapped_corridor_plateau_as_one_blob() -> None:
+    # a one-cell-wide plateau along y (a corridor) that dips below 0.8 at one cell: the
+    # estimate is the plateau's centre, not the centre of whichever piece holds the maximum
+    cfg = GridConfig()
+    g = PossibilityGrid.ignorance(BOX, cfg)
+    r0, c = _peak(g, 1.05, 1.05, 0.0)
+    g.height[r0:r0 + 15, c] = 0.95
+    g.height[r0 + 14, c] = 1.0  # the maximum at the far end
+    g.height[r0 + 4, c] = 0.7  # the dip
+    g.heading[r0:r0 + 15, c] = 0.0
+    g.core[r0:r0 + 15, c] = 0.02
+    g.support[r0:r0 + 15, c] = 0.05
+    pose, rel, conv, *_ = estimate(g, cfg)
+    xs, ys = g.cell_centres()
+    centre = ys[r0:r0 + 15][np.arange(15) != 4].mean()
+    assert abs(pose[1] - centre) < 0.05
+    assert not conv  # 1.4 m long: not compact
