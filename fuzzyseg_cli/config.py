@@ -221,6 +221,9 @@ class GridConfig:
     #   (fused local-map segments overshoot corners and doorways by up to ~0.5 m)
     collinear_gap: float = 1.2  # m, the extent check spans collinear map segments this close
     # --- update
+    sonar_heading_extra_deg: float = 8.0  # deg, added to a sonar observation's heading set:
+    #   sonar lines are off by 1.3° rms and biased at corners; with 0 they pulled the office
+    #   heading mean from 0.2° (laser alone) to 0.36°, with 8 to 0.24° and boxes shrank
     sonar_min_length: float = 0.6  # m, shorter sonar segments are not applied: at 0.3-0.5 m
     #   they are mostly echoes off corners and door edges that match no wall (office seed 2)
     window_threshold: float = 2e-3  # -, cells below this height (and bias; > bias_floor) are

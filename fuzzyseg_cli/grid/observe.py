@@ -387,6 +387,9 @@ class Observer:
         tt = np.asarray(segs.t_theta[i], float)
         k_th = 0.5 * (tt[2] - tt[1]) + math.radians(cfg.heading_core_map_deg)
         s_th = max(0.5 * (tt[3] - tt[0]) + math.radians(cfg.heading_support_map_deg), k_th)
+        if int(segs.source[i]) == SONAR:  # a sonar line's orientation is its weakest part
+            k_th += math.radians(cfg.sonar_heading_extra_deg)
+            s_th += math.radians(cfg.sonar_heading_extra_deg)
         ends_b = np.stack([segs.start[i], segs.end[i]]).astype(float)
         n = _sensor_model(band.off, band.cell, band.dist, band.side, band.phi, band.start,
                           band.unit, band.length, band.bbox, band.rho_extra, band.theta_extra,
