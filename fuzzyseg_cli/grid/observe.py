@@ -356,8 +356,9 @@ class Observer:
         self.cell_size = grid.cell_size
         lr = config.laser_range if laser_range is None else min(laser_range, config.laser_range)
         sr = config.sonar_range if sonar_range is None else min(sonar_range, config.sonar_range)
-        self.laser = build_band_index(grid, line_map, config, "laser", lr)
-        self.sonar = build_band_index(grid, line_map, config, "sonar", sr)
+        self._ranges = {"laser": lr, "sonar": sr}
+        self._grid, self._line_map = grid, line_map
+        self._bands: dict[str, BandIndex] = {}
         ncell = grid.height.size
         self._h = np.zeros(ncell, np.float32)
         self._c = np.zeros(ncell, np.float32)
@@ -366,6 +367,14 @@ class Observer:
         self._low = np.zeros(ncell, np.float32)
         self._zero_offsets = np.zeros(ncell, np.float32)
         self._touched = np.zeros(ncell, np.int32)
+
+    def band(self, kind: str) -> BandIndex:
+        """The band index for ``"laser"`` or ``"sonar"``, built on first use (a log without
+        sonar never pays for the sonar's)."""
+        if kind not in self._bands:
+            self._bands[kind] = build_band_index(self._grid, self._line_map, self.config, kind,
+                                                 self._ranges[kind])
+        return self._bands[kind]
 
     def model(self, segs: FuzzySegments, i: int,
               window: tuple[int, int, int, int] | None = None,
@@ -379,7 +388,7 @@ class Observer:
         else:
             off_x = off_y = self._zero_offsets
         cfg = self.config
-        band = self.sonar if int(segs.source[i]) == SONAR else self.laser
+        band = self.band("sonar" if int(segs.source[i]) == SONAR else "laser")
         t = np.asarray(segs.t_rho[i], float)
         v1 = max(0.5 * (t[2] - t[1]), cfg.rho_core_min)
         v0 = max(0.5 * (t[3] - t[0]), cfg.rho_support_min, v1)
