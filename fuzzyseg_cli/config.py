@@ -235,8 +235,10 @@ class GridConfig:
     outlier_gate: float = 0.5  # -, an observation whose product with the belief peaks below
     #   this everywhere is an outlier and is not applied (a truly lost robot still recovers:
     #   the gate is relative to the belief, and the bias lets other cells rise)
-    lost_after: int = 15  # -, after this many outliers in a row the belief is what is wrong:
-    #   the next observation is applied regardless (a lost robot recovers)
+    lost_after: int = 15  # -, once this many of the last lost_window observations were
+    #   outliers, the belief is what is wrong: observations are applied regardless until the
+    #   share falls (a lost robot recovers; a wrong early peak does not shut out the evidence)
+    lost_window: int = 30  # -, observations in that count
     conflict_to_bias: float = 0.5  # -, share of the conflict (1 - max before normalising) added
     #   to every cell's bias (SPEC: all of it; half keeps one bad sonar echo from flattening
     #   a converged belief, tuned on office/lab seeds 0-2)
@@ -256,6 +258,8 @@ class GridConfig:
     peak_threshold: float = 0.8  # -, cells above this height form the region of highest poss.
     box_threshold: float = 0.05  # -, cells (and headings) above this possibility span the box
     reliability_threshold: float = 0.5  # -, converged needs at least this reliability
+    min_updates: int = 25  # -, never converged before this many updates (~2.5 m or ~2 turns of
+    #   motion): a single view of a symmetric building can single out a wrong place
     rival_distance: float = 1.0  # m, a cell this far from the peak blob is a rival hypothesis
     rival_ratio: float = 0.5  # -, converged needs every rival below this share of the peak
     blob_size: float = 1.0  # m, converged needs the peak region to fit in this square

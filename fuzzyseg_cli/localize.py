@@ -156,7 +156,7 @@ def localize(log: Log, line_map: LineMap, config: Config,
     cycle_cpu = np.zeros(n)
     updates = 0
     rejected = 0
-    streak = 0  # observations rejected in a row
+    recent: list[bool] = []  # whether each of the last observations was rejected
     for i in range(n):
         c0 = time.process_time()
         t = int(stamps[i])
@@ -195,13 +195,17 @@ def localize(log: Log, line_map: LineMap, config: Config,
             for j in range(len(obs)):
                 window = active_window(grid, gcfg.window_threshold, gcfg.window_margin)
                 _, applied = update(grid, observer.model(obs, j, window, grid), gcfg, window,
-                                    gate=streak < gcfg.lost_after)
+                                    gate=sum(recent) < gcfg.lost_after)
                 rejected += not applied
-                streak = 0 if applied else streak + 1
+                recent.append(not applied)
+                if len(recent) > gcfg.lost_window:
+                    recent.pop(0)
             ref = pose_o.copy()
             pending = np.zeros(3)
             est = estimate(grid, gcfg)
             updates += 1
+            if updates < gcfg.min_updates:  # one view of a building is not a fix yet
+                est = (est[0], est[1], False, *est[3:])
         out = _moved_box(est, pending)
         poses[i], rel[i], conv[i], box_x[i], box_y[i], box_t[i] = out
         if last_snap is None or t - last_snap >= gcfg.snapshot_period * 1e9:
