@@ -54,13 +54,14 @@ TARGETS = {"coverage": 0.80, "per_wall": 1.5, "rho_rms": 0.03, "theta_rms_deg": 
 
 def laser_hits(log, world) -> np.ndarray:
     """Per true wall, the along-wall coordinates [m] of the laser hits (list of arrays)."""
-    from fuzzyseg_cli.fusion import _interp_poses
+    from fuzzyseg_cli.geometry import interpolate_track
     from fuzzyseg_cli.sim.sensors import cast_rays, sensor_poses
 
     scans = log.scans
     walls = np.flatnonzero(world.materials == "wall")
     starts, ends = world.starts[walls], world.ends[walls]
-    pose, inside = _interp_poses(log.ground_truth, scans.stamps_ns)
+    gt = log.ground_truth
+    pose, _, inside = interpolate_track(gt.stamps_ns, gt.poses, scans.stamps_ns)
     lp = sensor_poses(pose, np.asarray(scans.mount, float))
     ang = scans.angles
     r = np.asarray(scans.ranges, float)
@@ -87,10 +88,11 @@ def sonar_echoes(log, world, range_threshold: float) -> list[np.ndarray]:
     whose point on the transducer's axis (ground-truth pose) lies ≤ ``DIST_TOL`` from the
     wall's line and within its extent ± ``EXT_TOL``: the points the sonar extractor gets.
     """
-    from fuzzyseg_cli.fusion import _interp_poses
+    from fuzzyseg_cli.geometry import interpolate_track
 
     son = log.sonar
-    pose, inside = _interp_poses(log.ground_truth, son.stamps_ns)
+    gt = log.ground_truth
+    pose, _, inside = interpolate_track(gt.stamps_ns, gt.poses, son.stamps_ns)
     mt = np.asarray(son.mounts, float)[son.sensor]
     c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
     sp = np.stack([pose[:, 0] + c * mt[:, 0] - s * mt[:, 1],

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import fuzzy
+from . import fuzzy, geometry
 from .config import Config, FusionConfig
 from .errors import FuzzysegError
 from .io.linemap import LineMap
@@ -378,18 +378,6 @@ def segments_to_line_map(segs: FuzzySegments, frame_id: str = "map") -> LineMap:
                    segs.k.astype(np.int64))
 
 
-def _interp_poses(track, stamps_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Poses of ``track`` at ``stamps_ns`` (linear, yaw unwrapped) and an in-range mask."""
-    t = np.asarray(track.stamps_ns, dtype=np.int64)
-    q = np.asarray(stamps_ns, dtype=np.int64)
-    tf = (t - t[0]).astype(float)
-    qf = (q - t[0]).astype(float)
-    yaw = np.unwrap(track.poses[:, 2])
-    out = np.stack([np.interp(qf, tf, track.poses[:, 0]), np.interp(qf, tf, track.poses[:, 1]),
-                    fuzzy.wrap_angle(np.interp(qf, tf, yaw))], axis=-1)
-    return out, (q >= t[0]) & (q <= t[-1])
-
-
 def _clip_by_laser(sonar: FuzzySegments, laser: FuzzySegments, config: FusionConfig
                    ) -> FuzzySegments:
     """The parts of sonar-only ``sonar`` segments that no collinear ``laser`` segment covers.
@@ -469,7 +457,7 @@ def build_global_map(log, poses, config: Config, sensors: tuple[str, ...] = ("la
     stamps, laser, sonar = segments_from_log(log, ext_config, sensors=sensors,
                                              progress=extracting)
     n_total = len(stamps)
-    pose_at, inside = _interp_poses(poses, stamps)
+    pose_at, _, inside = geometry.interpolate_track(poses.stamps_ns, poses.poses, stamps)
     place_t = fuzzy.centred(cfg.place_core, cfg.place_support)
 
     def fuse_in(m: FuzzySegments, obs: np.ndarray, placed: FuzzySegments

@@ -7,7 +7,8 @@ import numpy as np
 from .fuzzy import wrap_angle
 
 __all__ = ["wrap_angle", "compose", "inverse", "relative", "transform_points",
-           "line_from_endpoints", "transform_lines", "point_line_distance"]
+           "line_from_endpoints", "transform_lines", "point_line_distance",
+           "interpolate_track"]
 
 
 def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -69,3 +70,24 @@ def point_line_distance(pts: np.ndarray, rho: np.ndarray, theta: np.ndarray) -> 
     """Signed distance ``x cos θ + y sin θ − ρ`` of points (..., 2) from lines."""
     pts = np.asarray(pts, dtype=float)
     return pts[..., 0] * np.cos(theta) + pts[..., 1] * np.sin(theta) - rho
+
+
+def interpolate_track(stamps_ns: np.ndarray, poses: np.ndarray, query_ns: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A pose track (stamps [ns] sorted, poses (N, 3)) at the ``query_ns`` stamps.
+
+    Returns ``(poses (Q, 3), travelled (Q,) [m], inside (Q,) bool)``: linear in x and y and
+    along the shorter arc in yaw (wrapped to ``[-π, π)``); ``travelled`` is the track's path
+    length up to each query; queries outside the track take its first or last pose and
+    ``inside`` is False for them.
+    """
+    t = np.asarray(stamps_ns, dtype=np.int64)
+    q = np.asarray(query_ns, dtype=np.int64).reshape(-1)
+    p = np.asarray(poses, dtype=float).reshape(-1, 3)
+    tf = (t - t[0]).astype(float)
+    qf = (q - t[0]).astype(float)
+    yaw = np.unwrap(p[:, 2])  # consecutive differences within π: linear = shorter arc
+    out = np.stack([np.interp(qf, tf, p[:, 0]), np.interp(qf, tf, p[:, 1]),
+                    wrap_angle(np.interp(qf, tf, yaw))], axis=-1)
+    path = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p[:, :2], axis=0).T))])
+    return out, np.interp(qf, tf, path), (q >= t[0]) & (q <= t[-1])

@@ -34,26 +34,12 @@ from .grid.predict import predict
 from .grid.update import moved_enough, update
 from .io.linemap import LineMap
 from .records import BeliefSnapshot, Estimates, LocalizationRun, Log
+from .segments import interpolate_odometry
 from .segments.fit import SONAR, FuzzySegments, transform_segments
 from .segments.laser import extract_laser_segments
 from .segments.sonar import SonarRing
 
 SENSORS = ("laser", "sonar")
-
-
-def interpolate_odometry(log: Log, stamps_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Odometric poses (N, 3) in ``odom`` and odometer readings (N,) [m] at ``stamps_ns``."""
-    od = log.odom
-    if len(od) == 0:
-        raise FuzzysegError("log has no odometry (/odom)")
-    t = (od.stamps_ns - od.stamps_ns[0]).astype(float)
-    q = (np.asarray(stamps_ns) - od.stamps_ns[0]).astype(float)
-    yaw = np.unwrap(od.poses[:, 2])
-    poses = np.stack([np.interp(q, t, od.poses[:, 0]), np.interp(q, t, od.poses[:, 1]),
-                      wrap_angle(np.interp(q, t, yaw))], axis=-1)
-    steps = np.hypot(np.diff(od.poses[:, 0]), np.diff(od.poses[:, 1]))
-    odometer = np.interp(q, t, np.concatenate([[0.0], np.cumsum(steps)]))
-    return poses, odometer
 
 
 def clip_to_range(segs: FuzzySegments, radius: float) -> FuzzySegments:
@@ -127,7 +113,7 @@ def localize(log: Log, line_map: LineMap, config: Config,
         step = int(round(1e9 / gcfg.cycle_rate))
         stamps = np.arange(start_ns, end_ns + 1, step, dtype=np.int64)
     n = len(stamps)
-    odom, odometer = interpolate_odometry(log, stamps)
+    odom, odometer = interpolate_odometry(log.odom, stamps)
 
     grid = PossibilityGrid.ignorance(line_map, gcfg)
     observer = Observer(grid, line_map, gcfg,
@@ -138,7 +124,7 @@ def localize(log: Log, line_map: LineMap, config: Config,
     if use_sonar:
         sn = log.sonar
         ring = SonarRing(sn.mounts, sn.max_range, config.sonar)
-        s_odom, s_odometer = interpolate_odometry(log, sn.stamps_ns)
+        s_odom, s_odometer = interpolate_odometry(log.odom, sn.stamps_ns)
         s_next = 0
     if use_laser:
         angles = log.scans.angles

@@ -84,36 +84,34 @@ def _shift(h, c, k, s, b, ox, oy, rows, cols, cs, dx, dy, dth, h_floor,
 
 
 @njit(cache=True)
-def _dilate_1d(h, c, k, s, ox, oy, radius, axis, r0, r1, c0, c1):  # noqa: ANN001, ANN202
-    """Flat grey-scale dilation along one axis, carrying the maximum's heading set; a cell
+def _dilate_rows(h, c, k, s, ox, oy, radius, r0, r1, c0, c1):  # noqa: ANN001, ANN202
+    """Flat grey-scale dilation along each row, carrying the maximum's heading set; a cell
     that takes a neighbour's value is a new hypothesis at its own centre.
     Only cells in rows r0..r1-1, cols c0..c1-1 are computed."""
-    rows, cols = h.shape
+    cols = h.shape[1]
     oh, oc, ok, os_ = h.copy(), c.copy(), k.copy(), s.copy()
     nox, noy = ox.copy(), oy.copy()
-    if axis == 1:
-        for r in range(r0, r1):
-            for q in range(c0, c1):
-                best = q
-                for t in range(max(0, q - radius), min(cols, q + radius + 1)):
-                    if h[r, t] > h[r, best]:
-                        best = t
-                if best != q:
-                    oh[r, q], oc[r, q] = h[r, best], c[r, best]
-                    ok[r, q], os_[r, q] = k[r, best], s[r, best]
-                    nox[r, q], noy[r, q] = 0.0, 0.0  # a new hypothesis at this cell
-    else:
-        for r in range(r0, r1):
-            for q in range(c0, c1):
-                best = r
-                for t in range(max(0, r - radius), min(rows, r + radius + 1)):
-                    if h[t, q] > h[best, q]:
-                        best = t
-                if best != r:
-                    oh[r, q], oc[r, q] = h[best, q], c[best, q]
-                    ok[r, q], os_[r, q] = k[best, q], s[best, q]
-                    nox[r, q], noy[r, q] = 0.0, 0.0
+    for r in range(r0, r1):
+        for q in range(c0, c1):
+            best = q
+            for t in range(max(0, q - radius), min(cols, q + radius + 1)):
+                if h[r, t] > h[r, best]:
+                    best = t
+            if best != q:
+                oh[r, q], oc[r, q] = h[r, best], c[r, best]
+                ok[r, q], os_[r, q] = k[r, best], s[r, best]
+                nox[r, q], noy[r, q] = 0.0, 0.0
     return oh, oc, ok, os_, nox, noy
+
+
+def _dilate(arrays: tuple[np.ndarray, ...], radius: int,
+            window: tuple[int, int, int, int]) -> tuple[np.ndarray, ...]:
+    """The separable square dilation: along rows, then along columns (on the transpose)."""
+    r0, r1, c0, c1 = window
+    arrays = _dilate_rows(*arrays, radius, r0, r1, c0, c1)
+    cols_first = _dilate_rows(*(np.ascontiguousarray(a.T) for a in arrays), radius,
+                              c0, c1, r0, r1)
+    return tuple(np.ascontiguousarray(a.T) for a in cols_first)
 
 
 @njit(cache=True)
@@ -158,8 +156,7 @@ def predict(grid: PossibilityGrid, delta: np.ndarray, config: GridConfig,
     radius = int(debt / cs)
     if radius >= 1:
         debt -= radius * cs
-        for axis in (1, 0):
-            h, c, k, s, ox, oy = _dilate_1d(h, c, k, s, ox, oy, radius, axis, r0, r1, c0, c1)
+        h, c, k, s, ox, oy = _dilate((h, c, k, s, ox, oy), radius, (r0, r1, c0, c1))
     turn = abs(dth)
     base = math.radians(config.heading_blur_min_deg) + math.radians(config.heading_per_m_deg) * dist
     _widen(k, s, config.heading_core_per_rad * turn + base,

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FuzzysegError
+from ..geometry import interpolate_track
 from ..io.atomic import atomic_path
 from ..io.files import read_text
 from ..records import LocalizationRun, PoseTrack
@@ -76,25 +77,12 @@ def interpolate_poses(track: PoseTrack, stamps_ns: np.ndarray) -> np.ndarray:
     """
     t = np.asarray(track.stamps_ns, dtype=np.int64)
     q = np.asarray(stamps_ns, dtype=np.int64).reshape(-1)
-    poses = np.asarray(track.poses, dtype=float).reshape(-1, 3)
     out = np.full((len(q), 3), np.nan)
     if len(t) == 0 or len(q) == 0:
         return out
     order = np.argsort(t, kind="stable")
-    t, poses = t[order], poses[order]
-    inside = (q >= t[0]) & (q <= t[-1])
-    if len(t) == 1:
-        out[inside] = poses[0]
-        return out
-    qi = q[inside]
-    j = np.clip(np.searchsorted(t, qi, side="right"), 1, len(t) - 1)
-    i = j - 1
-    span = (t[j] - t[i]).astype(float)
-    f = np.divide((qi - t[i]).astype(float), span, out=np.zeros(len(qi)), where=span > 0)
-    a, b = poses[i], poses[j]
-    xy = a[:, :2] + f[:, None] * (b[:, :2] - a[:, :2])
-    yaw = wrap(a[:, 2] + f * wrap(b[:, 2] - a[:, 2]))
-    out[inside] = np.column_stack([xy, yaw])
+    poses, _, inside = interpolate_track(t[order], np.asarray(track.poses, float)[order], q)
+    out[inside] = poses[inside]
     return out
 
 

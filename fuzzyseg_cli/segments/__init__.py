@@ -34,15 +34,8 @@ def interpolate_odometry(odom: PoseTrack, stamps_ns: np.ndarray) -> tuple[np.nda
     """
     if len(odom) == 0:
         raise FuzzysegError("the log has no odometry")
-    t0 = int(odom.stamps_ns[0])
-    t = (np.asarray(odom.stamps_ns, dtype=np.int64) - t0).astype(float)
-    q = (np.asarray(stamps_ns, dtype=np.int64) - t0).astype(float)
-    poses = np.asarray(odom.poses, dtype=float)
-    path = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(poses[:, :2], axis=0).T))])
-    yaw = np.unwrap(poses[:, 2])
-    out = np.column_stack([np.interp(q, t, poses[:, 0]), np.interp(q, t, poses[:, 1]),
-                           geometry.wrap_angle(np.interp(q, t, yaw))])
-    return out, np.interp(q, t, path)
+    poses, travelled, _ = geometry.interpolate_track(odom.stamps_ns, odom.poses, stamps_ns)
+    return poses, travelled
 
 
 def segments_from_log(log: Log, config: Config, sensors: tuple[str, ...] = ("laser", "sonar"),
