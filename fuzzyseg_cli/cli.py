@@ -482,6 +482,13 @@ def import_carmen(file: str, out: str | None, map_path: str | None, quiet: bool)
     n = len(log.scans) if log.scans is not None else 0
     gt = "with" if log.ground_truth is not None else "without"
     _say(quiet, f"wrote {target} ({n} scans, {gt} reference poses)")
+    meta = log.metadata.get("fuzzyseg.import", {})
+    kind = meta.get("laser_record", "")
+    words = meta.get("clock_repairs", "none").split()  # "FLASER 4 ODOM 1777" or "none"
+    repairs = {words[i]: words[i + 1] for i in range(0, len(words) - 1, 2)}
+    if kind and repairs.get(kind, "0") != "0":
+        _say(quiet, f"  {repairs[kind]} {kind} records were stamped behind the one before "
+                    "them; kept in file order, 1 us apart")
 
 
 @cli.command()

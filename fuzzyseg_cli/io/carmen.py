@@ -18,7 +18,15 @@ Records read, one a line (tokens separated by blanks; ``#`` starts a comment):
 * ``PARAM``, ``NEFF``, ``SYNC`` and every other record are ignored. Of ``PARAM`` only a
   laser maximum range (``*front_laser_max*``) is used, as ``range_max``.
 
-Times: the ``timestamp`` field (seconds, as logged) → nanoseconds. Ranges of 80 m or more
+Times: the ``timestamp`` field (seconds, as logged) → nanoseconds. Within each stream
+(the laser records, the ODOM records, the TRUEPOS records) the file order is the record
+order: a stamp behind the latest one before it in the same stream (the logging host's
+clock stepping back; the Intel log has 4 scans up to 0.86 s behind the scan before them)
+is moved to 1 µs after that one, so the records keep their file order instead of being
+resorted into a motion that never happened. Zero stamps (a corrected log's re-anchoring
+ODOM lines) take the stream's clock as it is. ``clock_repairs`` in the metadata counts
+the moved stamps per stream (``ODOM 1777 FLASER 4`` for Intel, whose ODOM lines are
+re-anchored and not used as a track), or says ``none``. Ranges of 80 m or more
 (SICK "no return" is 81.83 m), at or beyond the laser's maximum range, or ≤ 0, become NaN.
 The laser mount is the median of the laser pose seen from the robot pose (zero when they
 coincide, as in corrected logs).
@@ -64,16 +72,34 @@ class _Scan:
     angle_min: float
     angle_increment: float
     range_max: float | None
+    clock: float = 0.0  # s, the stamp in the stream's repaired (non-decreasing) clock
+
+
+CLOCK_STEP = 1e-6  # s, a stamp behind the clock is moved to this after it
 
 
 @dataclass
 class _Parsed:
-    odom: list[tuple[int, float, np.ndarray, float, float]] = field(default_factory=list)
+    # ODOM records: (line, stamp as logged, pose, tv, rv, stamp in the repaired clock)
+    odom: list[tuple[int, float, np.ndarray, float, float, float]] = field(default_factory=list)
     scans: dict[str, list[_Scan]] = field(default_factory=lambda: {k: [] for k in _LASER_KINDS})
     # the ODOM records' positions in the stream, per laser kind: index of the scan they follow
     odom_after: dict[str, list[int]] = field(default_factory=lambda: {k: [] for k in _LASER_KINDS})
     truepos: list[tuple[float, np.ndarray]] = field(default_factory=list)
     range_max_param: float | None = None
+    clocks: dict[str, float] = field(default_factory=dict)  # s, per stream: latest stamp
+    clock_repairs: dict[str, int] = field(default_factory=dict)  # per stream: stamps moved
+
+    def tick(self, stream: str, stamp: float) -> float:
+        """``stamp`` [s] in the stream's repaired clock (module docstring), advancing it."""
+        clock = self.clocks.get(stream, -math.inf)
+        if stamp == 0.0 and clock > -math.inf:
+            return clock
+        if stamp < clock:
+            self.clock_repairs[stream] = self.clock_repairs.get(stream, 0) + 1
+            stamp = clock + CLOCK_STEP
+        self.clocks[stream] = stamp
+        return stamp
 
 
 def _floats(tokens: list[str], lineno: int, kind: str) -> list[float]:
@@ -135,16 +161,18 @@ def _parse(lines, source: str) -> _Parsed:
                 if len(tok) < 8:
                     raise FuzzysegError(f"line {lineno}: malformed ODOM record (too few fields)")
                 v = _floats(tok[1:8], lineno, kind)
-                p.odom.append((lineno, v[6], np.array(v[0:3]), v[3], v[4]))
+                p.odom.append((lineno, v[6], np.array(v[0:3]), v[3], v[4], p.tick(kind, v[6])))
                 for k in _LASER_KINDS:
                     p.odom_after[k].append(len(p.scans[k]) - 1)
             elif kind in _LASER_KINDS:
-                p.scans[kind].append(_parse_laser(kind, tok, lineno))
+                scan = _parse_laser(kind, tok, lineno)
+                scan.clock = p.tick(kind, scan.stamp)
+                p.scans[kind].append(scan)
             elif kind == "TRUEPOS":
                 if len(tok) < 8:
                     raise FuzzysegError(f"line {lineno}: malformed TRUEPOS record")
                 v = _floats(tok[1:8], lineno, kind)
-                p.truepos.append((v[6], np.array(v[0:3])))
+                p.truepos.append((p.tick(kind, v[6]), np.array(v[0:3])))
             elif kind == "PARAM":
                 if len(tok) >= 3 and "front_laser_max" in tok[1]:
                     try:
@@ -220,18 +248,15 @@ def read_carmen(path: str | os.PathLike[str]) -> Log:
         laser_poses = np.array([s.laser_pose for s in scans])
         robot_poses = np.array([s.robot_pose for s in scans])
         mount = _median_pose(relative(robot_poses, laser_poses))
-        laser = LaserScans(_ns([s.stamp for s in scans]), ranges, float(first.angle_min),
+        laser = LaserScans(_ns([s.clock for s in scans]), ranges, float(first.angle_min),
                            float(first.angle_increment), 0.0, float(range_max), mount,
                            frame_id="laser")
-        order = np.argsort(laser.stamps_ns, kind="stable")
-        laser.stamps_ns, laser.ranges = laser.stamps_ns[order], laser.ranges[order]
-        scans = [scans[i] for i in order]
 
     corrected, odom, ground_truth = False, None, None
     if scans and p.odom:
         corrected, odom, ground_truth = _recover_corrected(p, kind, scans, mount)
     if odom is None:
-        stamps = [o[1] for o in p.odom] + [s.stamp for s in scans]
+        stamps = [o[5] for o in p.odom] + [s.clock for s in scans]
         poses = [o[2] for o in p.odom] + [s.robot_pose for s in scans]
         vel = [(o[3], o[4]) for o in p.odom] + [(np.nan, np.nan) for _ in scans]
         has_vel = bool(p.odom) and not scans
@@ -245,6 +270,7 @@ def read_carmen(path: str | os.PathLike[str]) -> Log:
             "scans": str(len(scans)), "beams": str(laser.ranges.shape[1] if laser else 0),
             "odom_records": str(len(p.odom)), "odom_poses": str(len(odom)),
             "corrected": "true" if corrected else "false",
+            "clock_repairs": " ".join(f"{k} {v}" for k, v in p.clock_repairs.items()) or "none",
             "ground_truth": ("scan poses (corrected log)" if corrected
                              else "TRUEPOS" if ground_truth is not None else "none")}
     return Log(odom=odom, scans=laser, ground_truth=ground_truth,
@@ -287,5 +313,5 @@ def _recover_corrected(p: _Parsed, kind: str, scans: list[_Scan], mount: np.ndar
     raw = np.zeros((n, 3))
     for k in range(1, n):
         raw[k] = compose(raw[k - 1], inc[k])
-    stamps = np.array([s.stamp for s in scans])
+    stamps = np.array([s.clock for s in scans])
     return True, _track(stamps, raw, "odom"), _track(stamps, ref, "map")

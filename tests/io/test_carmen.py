@@ -82,6 +82,21 @@ def test_corrected_log_recovers_raw_odometry(tmp_path):
     assert np.allclose(got, raw_inc, atol=1e-5)
 
 
+def test_scans_keep_file_order_when_the_clock_steps_back(tmp_path):
+    """A scan stamped behind the one before it (the host clock stepped back) stays in its
+    place in the file, 1 µs after that one; it is not resorted before it."""
+    lines = [_flaser([float(k + 1)] * 180, (k, 0, 0), (k, 0, 0), t)
+             for k, t in enumerate([1.0, 2.0, 1.5, 3.0])]
+    path = tmp_path / "back.log"
+    path.write_text("\n".join(lines) + "\n")
+    log = read_carmen(path)
+    assert log.scans.stamps_ns.tolist() == [1_000_000_000, 2_000_000_000, 2_000_001_000,
+                                            3_000_000_000]
+    assert log.scans.ranges[:, 0].tolist() == [1.0, 2.0, 3.0, 4.0]
+    assert log.odom.poses[:, 0].tolist() == [0.0, 1.0, 2.0, 3.0]
+    assert log.metadata["fuzzyseg.import"]["clock_repairs"] == "FLASER 1"
+
+
 def test_robotlaser1_parameters_and_gzip(tmp_path):
     n = 8
     ranges = [1.5] * (n - 1) + [30.0]
@@ -160,3 +175,7 @@ def test_intel_log_imports_with_reference_and_raw_odometry():
     aligned = compose(gt.poses[0], od.poses)
     drift = np.hypot(*(aligned[:, :2] - gt.poses[:, :2]).T)
     assert 10.0 < drift.max() < 150.0  # README: up to ~60 m over ~500 m
+    # four scans are stamped behind the scan before them; in file order the raw odometry
+    # follows the reference everywhere (resorted, it was 30 degrees off at scan 724)
+    assert "FLASER 4" in meta["clock_repairs"]
+    assert np.degrees(np.abs(np.angle(np.exp(1j * (ref_inc[:, 2] - raw_inc[:, 2]))))).max() < 25
