@@ -203,6 +203,11 @@ class GridConfig:
     #   and the robot may be anywhere in its cell (seeing through a doorway from its edge)
     range_slack: float = 0.5  # m, visibility range beyond the sensor's maximum range
     obs_floor: float = 0.15  # -, bias of S(.|r): possibility a cell keeps if r matches nothing
+    obs_full_length: float = 0.0  # m, an observed segment this long or longer has the floor
+    #   obs_floor; a shorter one is discounted (possibilistic discounting, π' = max(π, 1 − r)
+    #   with reliability r = length / obs_full_length): its floor is 1 − (1 − obs_floor)·r,
+    #   so a short segment of clutter missing from the map cannot knock the true pose down
+    #   as far as a wall can (0 = every segment has the floor obs_floor)
     rho_core_min: float = 0.03  # m, floor on the core half-width of t_rho (unmodelled error)
     rho_support_min: float = 0.10  # m, floor on the support half-width of t_rho
     heading_core_min_deg: float = 1.0  # deg, the belief's heading core never narrows below
@@ -220,6 +225,8 @@ class GridConfig:
     extent_margin: float = 0.8  # m, observed endpoints may overhang the map segment this much
     #   (fused local-map segments overshoot corners and doorways by up to ~0.5 m)
     collinear_gap: float = 1.2  # m, the extent check spans collinear map segments this close
+    collinear_offset: float = 0.03  # m, ... whose lines are this close (offset) ...
+    collinear_angle_deg: float = 1.0  # deg, ... and this parallel
     # --- update
     sonar_heading_extra_deg: float = 8.0  # deg, added to a sonar observation's heading set:
     #   sonar lines are off by 1.3° rms and biased at corners; with 0 they pulled the office
@@ -232,6 +239,7 @@ class GridConfig:
     window_margin: int = 3  # cells, margin of that rectangle
     bias_floor: float = 1e-3  # -, no cell's bias drops below this: every cell stays recoverable
     height_floor: float = 1e-6  # -, heights never drop below this (float32 underflow)
+    strongest_first: bool = True  # apply a cycle's observations in order of readings fitted
     outlier_gate: float = 0.5  # -, an observation whose product with the belief peaks below
     #   this everywhere is an outlier and is not applied (a truly lost robot still recovers:
     #   the gate is relative to the belief, and the bias lets other cells rise)
@@ -255,6 +263,10 @@ class GridConfig:
     #   steering: true yaw rate differs from odometry by up to ~20 %)
     heading_per_m_deg: float = 2.0  # deg/m, heading widening per metre travelled
     # --- estimate
+    track_radius: float = 0.5  # m, once converged, an estimate that would jump farther than
+    #   this from the previous one moved by odometry is instead the centre of the top cells
+    #   this close to it, if there are any (0 = always the centre of the highest blob):
+    #   breaks the tie of a plateau, e.g. along a corridor
     peak_threshold: float = 0.8  # -, cells above this height form the region of highest poss.
     box_threshold: float = 0.05  # -, cells (and headings) above this possibility span the box
     reliability_threshold: float = 0.5  # -, converged needs at least this reliability

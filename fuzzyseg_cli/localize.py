@@ -143,6 +143,7 @@ def localize(log: Log, line_map: LineMap, config: Config,
     updates = 0
     rejected = 0
     recent: list[bool] = []  # whether each of the last observations was rejected
+    tracking = False  # a converged estimate has been reported
     for i in range(n):
         c0 = time.process_time()
         t = int(stamps[i])
@@ -178,6 +179,8 @@ def localize(log: Log, line_map: LineMap, config: Config,
             # short sonar segments are mostly echoes off corners and door edges
             obs = obs.select((obs.source != SONAR) | (obs.lengths >= gcfg.sonar_min_length))
             obs = clip_to_range(obs, gcfg.observation_range)
+            if gcfg.strongest_first:
+                obs = obs.select(np.argsort(-obs.k, kind="stable"))
             for j in range(len(obs)):
                 window = active_window(grid, gcfg.window_threshold, gcfg.window_margin)
                 _, applied = update(grid, observer.model(obs, j, window, grid), gcfg, window,
@@ -186,12 +189,16 @@ def localize(log: Log, line_map: LineMap, config: Config,
                 recent.append(not applied)
                 if len(recent) > gcfg.lost_window:
                     recent.pop(0)
+            # once a fix has been reported, the previous estimate moved by the odometry
+            # breaks the ties of a plateau (grid/estimate.py, "Tracking")
+            prior = compose(est[0], relative(ref, pose_o)) if tracking else None
             ref = pose_o.copy()
             pending = np.zeros(3)
-            est = estimate(grid, gcfg)
+            est = estimate(grid, gcfg, prior)
             updates += 1
             if updates < gcfg.min_updates:  # one view of a building is not a fix yet
                 est = (est[0], est[1], False, *est[3:])
+            tracking = tracking or est[2]
         out = _moved_box(est, pending)
         poses[i], rel[i], conv[i], box_x[i], box_y[i], box_t[i] = out
         if last_snap is None or t - last_snap >= gcfg.snapshot_period * 1e9:

@@ -61,3 +61,28 @@ def test_observations_are_cut_to_the_observation_range() -> None:
     assert len(out) == 1  # the wall 20 m away is dropped
     assert np.allclose(np.abs(out.start[0, 1]), np.sqrt(64 - 4)) and out.rho[0] == 2.0
     assert np.allclose(np.hypot(*out.end[0]), 8.0)
+
+
+def test_a_cycles_observations_go_in_strongest_first(office_log, monkeypatch) -> None:
+    # the gate judges a weak segment (clutter) against a belief the walls have shaped
+    from fuzzyseg_cli.grid.observe import Observer
+
+    world, log = office_log
+    seen: list[tuple[object, int]] = []
+    model = Observer.model
+
+    def recording(self, segs, i, window=None, grid=None):  # noqa: ANN001, ANN202
+        seen.append((segs, int(segs.k[i])))  # the cycle's observations: one object
+        return model(self, segs, i, window, grid)
+
+    monkeypatch.setattr(Observer, "model", recording)
+    short = dataclasses.replace(log.scans, stamps_ns=log.scans.stamps_ns[:40],
+                                ranges=log.scans.ranges[:40])
+    localize(dataclasses.replace(log, scans=short), world, Config(), sensors=("laser",))
+    cycles: list[list[int]] = []
+    for j, (segs, k) in enumerate(seen):
+        if j == 0 or segs is not seen[j - 1][0]:
+            cycles.append([])
+        cycles[-1].append(k)
+    assert sum(len(v) > 1 for v in cycles) >= 5
+    assert all(v == sorted(v, reverse=True) for v in cycles)

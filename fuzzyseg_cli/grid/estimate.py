@@ -5,6 +5,14 @@ Never changes the belief.
 * Pose: centre of gravity (weights h, at each cell's mass position) of the region of
   highest possibility: the connected blob of cells with ``h ≥ peak_threshold · max h``
   holding the maximum; heading = circular mean of their trapezoid centres (weights h).
+  **Tracking** (with a ``prior``, the previous estimate moved by odometry): when that
+  centre lies more than ``track_radius`` from the prior and top cells within
+  ``track_radius`` of the prior hold its heading, the pose is the centre of gravity of
+  those cells instead. Every top cell is (nearly) fully possible, so this only breaks
+  the tie a plateau leaves — along a corridor, whose walls say nothing of the position
+  along it, the centre of the whole plateau is metres from the robot, while the pose the
+  motion leads to is one of its points. Reliability, convergence and box are unchanged:
+  they still report the plateau.
 * Rival: the highest cell farther than ``rival_distance`` from that blob.
 * Reliability = ``(max h − max(max b, rival)) · min(1, peak_area_ref / blob area)``: high
   only when the blob clearly beats the bias and every other place, *and* is small.
@@ -72,9 +80,50 @@ def heading_interval(centres: np.ndarray, half_widths: np.ndarray) -> tuple[floa
     return lo_a, lo_a + width
 
 
-def estimate(grid: PossibilityGrid, config: GridConfig
+def _tracked(grid: PossibilityGrid, top: np.ndarray, prior: np.ndarray, radius: float
+             ) -> tuple[float, float, float] | None:
+    """Centre of gravity ``(x, y, θ)`` of the top cells within ``radius`` [m] of ``prior``
+    whose heading trapezoid holds the prior's heading, or None when there are none."""
+    cs = grid.cell_size
+    rows, cols = grid.shape
+    r = int(math.ceil(radius / cs))
+    pc = int(math.floor((prior[0] - grid.origin[0]) / cs))
+    pr = int(math.floor((prior[1] - grid.origin[1]) / cs))
+    r0, r1, c0, c1 = max(0, pr - r), min(rows, pr + r + 1), max(0, pc - r), min(cols, pc + r + 1)
+    if r0 >= r1 or c0 >= c1:
+        return None
+    xs, ys = grid.cell_centres()
+    sub = top[r0:r1, c0:c1]
+    rr, cc = np.nonzero(sub)
+    if len(rr) == 0:
+        return None
+    rr, cc = rr + r0, cc + c0
+    px = xs[cc] + cs * grid.offset_x[rr, cc]
+    py = ys[rr] + cs * grid.offset_y[rr, cc]
+    th = grid.heading[rr, cc].astype(float)
+    k = grid.core[rr, cc].astype(float)
+    s = grid.support[rr, cc].astype(float)
+    near = (np.hypot(px - prior[0], py - prior[1]) <= radius) & (
+        (k >= FULL) | (np.abs(np.angle(np.exp(1j * (th - prior[2])))) <= s))
+    if not near.any():
+        return None
+    w = grid.height[rr, cc][near].astype(float)
+    x = float((w * px[near]).sum() / w.sum())
+    y = float((w * py[near]).sum() / w.sum())
+    vague = k[near] >= FULL
+    wt = w * ~vague
+    if wt.sum() <= 0:
+        return x, y, float(prior[2])
+    tn = th[near]
+    return x, y, float(math.atan2((wt * np.sin(tn)).sum(), (wt * np.cos(tn)).sum()))
+
+
+def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None = None
              ) -> tuple[np.ndarray, float, bool, np.ndarray, np.ndarray, np.ndarray]:
-    """``(pose (3,), reliability, converged, box_x, box_y, box_theta (2,) each)`` in ``map``."""
+    """``(pose (3,), reliability, converged, box_x, box_y, box_theta (2,) each)`` in ``map``.
+
+    ``prior`` (3,): the previous estimate moved by odometry, for tracking (module docstring).
+    """
     h = grid.height
     cs = grid.cell_size
     xs, ys = grid.cell_centres()
@@ -130,5 +179,10 @@ def estimate(grid: PossibilityGrid, config: GridConfig
         alpha = np.clip(thr / hh, 0.0, 1.0)
         half = np.where(k >= FULL, FULL, s - alpha * (s - k))
         box_t = heading_interval(grid.heading[hr, hc].astype(float), half)
+    if (prior is not None and config.track_radius > 0
+            and math.hypot(x - prior[0], y - prior[1]) > config.track_radius):
+        tracked = _tracked(grid, top, np.asarray(prior, float), config.track_radius)
+        if tracked is not None:
+            x, y, theta = tracked
     return (np.array([x, y, theta]), float(min(reliability, 1.0)), converged, box_x, box_y,
             np.array(box_t, float))

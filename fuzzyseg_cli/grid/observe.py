@@ -157,11 +157,12 @@ def _visibility(x0: float, y0: float, cs: float, rows: int, cols: int, starts: n
     return out_cell[:n], out_seg[:n], True
 
 
-def collinear_extents(line_map: LineMap, p: np.ndarray, phi: np.ndarray, gap: float
+def collinear_extents(line_map: LineMap, p: np.ndarray, phi: np.ndarray, gap: float,
+                      offset: float = 0.03, angle: float = math.radians(1.0)
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per segment: ``start`` (S, 2), ``unit`` (S, 2), ``length`` (S,) of the extent the
     extent check allows, i.e. the segment grown over every collinear map segment (same line
-    within 3 cm and 1°) that lies within ``gap`` [m] of it, repeatedly.
+    within ``offset`` [m] and ``angle`` [rad]) that lies within ``gap`` [m] of it, repeatedly.
 
     Observed segments are fused over time across doorways and between pillars standing on
     one line, so an observation may legitimately span several collinear map segments.
@@ -172,9 +173,14 @@ def collinear_extents(line_map: LineMap, p: np.ndarray, phi: np.ndarray, gap: fl
     n = len(length)
     start = np.array(line_map.starts, dtype=float)
     lo, hi = np.zeros(n), length.copy()
+    mid = 0.5 * (line_map.starts + line_map.ends)
     for j in range(n):
-        same = ((np.abs(p - p[j]) < 0.03) & (np.abs(np.angle(np.exp(1j * (phi - phi[j]))))
-                                               < np.radians(1.0)))
+        # lines are undirected: the angle between them is taken modulo π; the offset is
+        # that of each segment's midpoint from line j (not of the lines at the origin,
+        # which a small angle difference far from the origin would inflate)
+        dphi = np.abs(np.angle(np.exp(2j * (phi - phi[j])))) / 2
+        off = np.abs(mid @ np.array([np.cos(phi[j]), np.sin(phi[j])]) - p[j])
+        same = (off < offset) & (dphi < angle)
         same[j] = False
         ks = np.nonzero(same)[0]
         if len(ks) == 0:
@@ -256,7 +262,9 @@ def build_band_index(grid: PossibilityGrid, line_map: LineMap, config: GridConfi
     order = np.lexsort((dist, segs))
     segs, cells, dist, signed = segs[order], cells[order], dist[order], signed[order]
     off = np.searchsorted(segs, np.arange(len(mats) + 1)).astype(np.int64)
-    start, unit, length = collinear_extents(line_map, p, phi, config.collinear_gap)
+    start, unit, length = collinear_extents(line_map, p, phi, config.collinear_gap,
+                                            config.collinear_offset,
+                                            math.radians(config.collinear_angle_deg))
     if line_map.is_fuzzy:
         rho_extra = np.asarray(line_map.t_rho, float)
         theta_extra = np.abs(np.asarray(line_map.t_theta, float)[:, [2, 3]])
@@ -345,6 +353,15 @@ def _sensor_model(off, cell, dist, side, phi, start, unit, length, bbox, rho_ext
     return n
 
 
+def observation_floor(length: float, config: GridConfig) -> float:
+    """The floor of S(·|r) for an observed segment ``length`` [m] long (``obs_floor``,
+    discounted for segments shorter than ``obs_full_length``; see the config)."""
+    if config.obs_full_length <= 0.0:
+        return float(config.obs_floor)
+    r = min(1.0, max(0.0, length / config.obs_full_length))
+    return float(1.0 - (1.0 - config.obs_floor) * r)
+
+
 class Observer:
     """Evaluates S(·|r) on one grid geometry; holds the band indexes and scratch arrays."""
 
@@ -412,7 +429,7 @@ class Observer:
         cells = self._touched[:n].copy()
         out = SensorModel(cells, self._h[cells].copy(), self._c[cells].copy(),
                           self._k[cells].copy(), self._s[cells].copy(),
-                          self._low[cells].copy(), float(cfg.obs_floor))
+                          self._low[cells].copy(), observation_floor(float(segs.lengths[i]), cfg))
         self._h[cells] = 0.0
         self._low[cells] = 0.0
         return out

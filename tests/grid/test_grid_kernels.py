@@ -177,3 +177,57 @@ def test_estimate_takes_a_gapped_corridor_plateau_as_one_blob() -> None:
     centre = ys[r0:r0 + 15][np.arange(15) != 4].mean()
     assert abs(pose[1] - centre) < 0.05
     assert not conv  # 1.4 m long: not compact
+
+
+def test_tracking_breaks_the_tie_of_a_corridor_plateau() -> None:
+    # the same corridor plateau, 1.4 m along y: with a prior (the last estimate moved by
+    # odometry) near one end, farther than track_radius from the plateau's centre, the pose
+    # is the centre of the top cells near the prior; a prior whose heading the plateau does
+    # not hold, one off the plateau, or one near its centre changes nothing
+    cfg = GridConfig()
+    g = PossibilityGrid.ignorance(BOX, cfg)
+    r0, c = _peak(g, 1.05, 1.05, 0.0)
+    g.height[r0:r0 + 15, c] = 1.0
+    g.heading[r0:r0 + 15, c] = 0.0
+    g.core[r0:r0 + 15, c] = 0.02
+    g.support[r0:r0 + 15, c] = 0.05
+    plain = estimate(g, cfg)
+    xs, ys = g.cell_centres()
+    assert abs(plain[0][1] - ys[r0:r0 + 15].mean()) < 0.05
+    tracked = estimate(g, cfg, np.array([1.05, 1.1, 0.01]))
+    near = ys[r0:r0 + 15][np.abs(ys[r0:r0 + 15] - 1.1) <= cfg.track_radius]
+    assert abs(tracked[0][1] - near.mean()) < 0.05 and abs(tracked[0][0] - 1.05) < 0.06
+    assert tracked[1:3] == plain[1:3]  # reliability and convergence still see the plateau
+    assert np.array_equal(tracked[3], plain[3]) and np.array_equal(tracked[4], plain[4])
+    for prior in ([1.05, 1.1, math.pi], [4.0, 3.0, 0.0], [1.05, 1.6, 0.0]):
+        assert np.allclose(estimate(g, cfg, np.array(prior))[0], plain[0])
+    off = dataclasses.replace(cfg, track_radius=0.0)
+    assert np.allclose(estimate(g, off, np.array([1.05, 1.1, 0.0]))[0], plain[0])
+
+
+def test_short_segments_are_discounted() -> None:
+    from fuzzyseg_cli.grid.observe import observation_floor
+
+    cfg = GridConfig()
+    assert observation_floor(0.2, cfg) == cfg.obs_floor  # off by default
+    on = dataclasses.replace(cfg, obs_full_length=0.6)
+    assert observation_floor(0.6, on) == pytest.approx(cfg.obs_floor)
+    assert observation_floor(3.0, on) == pytest.approx(cfg.obs_floor)
+    assert observation_floor(0.3, on) == pytest.approx(1 - 0.5 * (1 - cfg.obs_floor))
+    assert observation_floor(0.0, on) == pytest.approx(1.0)
+
+
+def test_collinear_extents_join_pieces_of_one_wall_far_from_the_origin() -> None:
+    # one wall at x ~ 18.45 in two pieces 1.4 deg apart, the second's middle 13 cm off the
+    # first's line (the Intel map has it so), 15 m from the origin: joined within
+    # 15 cm / 5 deg, not within the defaults' 3 cm / 1 deg
+    from fuzzyseg_cli.geometry import line_from_endpoints
+    from fuzzyseg_cli.grid.observe import collinear_extents
+
+    m = LineMap(np.array([[18.52, -17.33], [18.48, -13.54]]),
+                np.array([[18.38, -14.18], [18.47, -13.03]]), np.array(["wall"] * 2))
+    p, phi = line_from_endpoints(m.starts, m.ends)
+    _, _, tight = collinear_extents(m, p, phi, 1.2)
+    _, _, loose = collinear_extents(m, p, phi, 1.2, 0.15, math.radians(5.0))
+    assert tight == pytest.approx(np.linalg.norm(m.ends - m.starts, axis=1))
+    assert loose[0] == pytest.approx(17.33 - 13.03, abs=0.05)
