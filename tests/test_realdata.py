@@ -109,7 +109,9 @@ def test_intel_import_counts(tmp_path: Path, capsys: pytest.CaptureFixture) -> N
 
     target = tmp_path / "intel.mcap"
     assert main(["import", "carmen", str(INTEL), "--out", str(target)]) == 0
-    assert "910 scans, with reference poses" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "910 scans, with reference poses" in out
+    assert "4 FLASER records were stamped behind the one before them" in out
     log = read_log(target)
     assert log.scans.ranges.shape == (910, 180)
     assert len(log.ground_truth) == 910 and len(log.odom) == 910
@@ -156,3 +158,23 @@ def test_unsupported_log_is_one_line_error(tmp_path: Path, capsys: pytest.Captur
     assert code == 1
     assert err.startswith("fuzzyseg: error:") and err.count("\n") == 1
     assert "run.bag" in err
+
+
+@needs_intel
+def test_intel_localizes_within_the_issue_targets() -> None:
+    """The Intel lab, library-level: map from the reference poses, then global localization
+    from raw odometry with docs/configs/intel.toml, scored like `fuzzyseg report`."""
+    from fuzzyseg_cli.config import load_config
+    from fuzzyseg_cli.fusion import build_global_map
+    from fuzzyseg_cli.io.carmen import read_carmen
+    from fuzzyseg_cli.localize import localize
+    from fuzzyseg_cli.report.metrics import run_metrics
+
+    log = read_carmen(INTEL)
+    config = load_config(str(ROOT / "docs" / "configs" / "intel.toml"))
+    line_map = build_global_map(log, log.ground_truth, config, ("laser",))
+    r = run_metrics(localize(log, line_map, config, ("laser",)))
+    assert r["converged"]
+    assert r["position_error_m"]["mean"] <= 0.15
+    assert r["position_error_m"]["max"] <= 0.6
+    assert r["heading_error_deg"]["mean"] <= 3.0
