@@ -171,7 +171,8 @@ def run_intel(data: Path, work: Path, figures: Path) -> dict:
              "share_over_0.6m": float(np.mean(pe[after] > 0.6)) if after.any() else None,
              "flagged_pos_mean_m": float(pe[flagged].mean()) if flagged.any() else None,
              "flagged_pos_max_m": float(pe[flagged].max()) if flagged.any() else None,
-             "flagged_heading_mean_deg": float(he[flagged].mean()) if flagged.any() else None}
+             "flagged_heading_mean_deg": float(he[flagged].mean()) if flagged.any() else None,
+             "heading_over_15deg": [int(i) for i in np.nonzero(after & (he > 15.0))[0]]}
     return {"name": "intel", "commands": [_shown(a, data, work) for a in commands],
             "scans": len(log.scans), "beams": int(log.scans.ranges.shape[1]),
             "odom_poses": len(log.odom), "reference_poses": len(log.ground_truth),
@@ -311,6 +312,9 @@ def _intel_rows(r: dict) -> list[tuple[str, str, str]]:
          "—"),
         ("share of cycles after convergence with position error > 0.6 m",
          _f(r["extra"]["share_over_0.6m"], ".1%"), "—"),
+        ("cycles after convergence with heading error > 15° (cycle numbers)",
+         f"{len(r['extra']['heading_over_15deg'])} "
+         f"({', '.join(map(str, r['extra']['heading_over_15deg'])) or 'none'})", "—"),
         (f"only the {r['extra']['cycles_flagged']} of {r['extra']['cycles_after']} cycles "
          "flagged converged: position mean / max [m]",
          f"{_f(r['extra']['flagged_pos_mean_m'])} / {_f(r['extra']['flagged_pos_max_m'])}", "—"),
@@ -399,7 +403,10 @@ def render_doc(intel: dict | None, olin: dict | None) -> str:
             f"{intel['path_m']:.0f} m of reference path over {intel['log_duration_s']:.0f} s. "
             "The reference poses are the GMapping-corrected scan poses (a SLAM result, not "
             "surveyed ground truth); the odometry is the raw odometry recovered from the "
-            "re-anchored ODOM lines (it drifts by tens of metres over the run).\n",
+            "re-anchored ODOM lines (it drifts by tens of metres over the run). Four scans "
+            "are stamped up to 0.86 s behind the scan before them (the logging host's clock "
+            "stepped back); the import keeps them in file order, 1 µs after it, instead of "
+            "resorting them into a motion that never happened.\n",
             "**What is run, plainly:** the fuzzy segment map is built from this same log's "
             "scans placed at its reference poses, and the robot is then localized in that "
             "map, globally (from total ignorance) and from the raw odometry, on the same "
