@@ -203,11 +203,13 @@ class GridConfig:
     #   and the robot may be anywhere in its cell (seeing through a doorway from its edge)
     range_slack: float = 0.5  # m, visibility range beyond the sensor's maximum range
     obs_floor: float = 0.15  # -, bias of S(.|r): possibility a cell keeps if r matches nothing
-    obs_full_length: float = 0.0  # m, an observed segment this long or longer has the floor
+    obs_full_length: float = 0.6  # m, an observed segment this long or longer has the floor
     #   obs_floor; a shorter one is discounted (possibilistic discounting, π' = max(π, 1 − r)
     #   with reliability r = length / obs_full_length): its floor is 1 − (1 − obs_floor)·r,
-    #   so a short segment of clutter missing from the map cannot knock the true pose down
-    #   as far as a wall can (0 = every segment has the floor obs_floor)
+    #   so a short segment of clutter missing from the map (chairs, door leaves, people)
+    #   cannot knock the true pose down as far as a wall can (0 = every segment has the
+    #   floor obs_floor). Intel: 5 cycles flipped by ~170° without, 3 with; the simulated
+    #   benchmarks and Olin are unchanged (their observed segments are longer)
     rho_core_min: float = 0.03  # m, floor on the core half-width of t_rho (unmodelled error)
     rho_support_min: float = 0.10  # m, floor on the support half-width of t_rho
     heading_core_min_deg: float = 1.0  # deg, the belief's heading core never narrows below
@@ -225,8 +227,11 @@ class GridConfig:
     extent_margin: float = 0.8  # m, observed endpoints may overhang the map segment this much
     #   (fused local-map segments overshoot corners and doorways by up to ~0.5 m)
     collinear_gap: float = 1.2  # m, the extent check spans collinear map segments this close
-    collinear_offset: float = 0.03  # m, ... whose lines are this close (offset) ...
-    collinear_angle_deg: float = 1.0  # deg, ... and this parallel
+    collinear_offset: float = 0.15  # m, ... whose midpoints are this close to its line ...
+    collinear_angle_deg: float = 5.0  # deg, ... and which are this parallel: a SLAM or
+    #   occupancy-grid map breaks one wall into pieces a few degrees and ~10 cm apart, and a
+    #   wall seen across such a break fits only a pose shifted along it (Intel with 3 cm /
+    #   1°: six cycles 0.64-0.75 m off; the simulated benchmarks and Olin are unchanged)
     # --- update
     sonar_heading_extra_deg: float = 8.0  # deg, added to a sonar observation's heading set:
     #   sonar lines are off by 1.3° rms and biased at corners; with 0 they pulled the office

@@ -158,7 +158,7 @@ def _visibility(x0: float, y0: float, cs: float, rows: int, cols: int, starts: n
 
 
 def collinear_extents(line_map: LineMap, p: np.ndarray, phi: np.ndarray, gap: float,
-                      offset: float = 0.03, angle: float = math.radians(1.0)
+                      offset: float = 0.15, angle: float = math.radians(5.0)
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per segment: ``start`` (S, 2), ``unit`` (S, 2), ``length`` (S,) of the extent the
     extent check allows, i.e. the segment grown over every collinear map segment (same line

@@ -209,7 +209,8 @@ def test_short_segments_are_discounted() -> None:
     from fuzzyseg_cli.grid.observe import observation_floor
 
     cfg = GridConfig()
-    assert observation_floor(0.2, cfg) == cfg.obs_floor  # off by default
+    off = dataclasses.replace(cfg, obs_full_length=0.0)
+    assert observation_floor(0.2, off) == cfg.obs_floor
     on = dataclasses.replace(cfg, obs_full_length=0.6)
     assert observation_floor(0.6, on) == pytest.approx(cfg.obs_floor)
     assert observation_floor(3.0, on) == pytest.approx(cfg.obs_floor)
@@ -219,15 +220,15 @@ def test_short_segments_are_discounted() -> None:
 
 def test_collinear_extents_join_pieces_of_one_wall_far_from_the_origin() -> None:
     # one wall at x ~ 18.45 in two pieces 1.4 deg apart, the second's middle 13 cm off the
-    # first's line (the Intel map has it so), 15 m from the origin: joined within
-    # 15 cm / 5 deg, not within the defaults' 3 cm / 1 deg
+    # first's line (the Intel map has it so), 15 m from the origin: joined within the
+    # defaults' 15 cm / 5 deg, not within 3 cm / 1 deg
     from fuzzyseg_cli.geometry import line_from_endpoints
     from fuzzyseg_cli.grid.observe import collinear_extents
 
     m = LineMap(np.array([[18.52, -17.33], [18.48, -13.54]]),
                 np.array([[18.38, -14.18], [18.47, -13.03]]), np.array(["wall"] * 2))
     p, phi = line_from_endpoints(m.starts, m.ends)
-    _, _, tight = collinear_extents(m, p, phi, 1.2)
-    _, _, loose = collinear_extents(m, p, phi, 1.2, 0.15, math.radians(5.0))
+    _, _, tight = collinear_extents(m, p, phi, 1.2, 0.03, math.radians(1.0))
+    _, _, loose = collinear_extents(m, p, phi, 1.2)
     assert tight == pytest.approx(np.linalg.norm(m.ends - m.starts, axis=1))
     assert loose[0] == pytest.approx(17.33 - 13.03, abs=0.05)
