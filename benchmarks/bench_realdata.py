@@ -178,7 +178,8 @@ def run_intel(data: Path, work: Path, figures: Path) -> dict:
             "odom_poses": len(log.odom), "reference_poses": len(log.ground_truth),
             "path_m": float(np.hypot(*np.diff(ref[:, :2], axis=0).T).sum()),
             "map_segments": len(m), "map_length_m": float(m.lengths.sum()),
-            "map_build_s": t_map, "metrics": metrics, "extra": extra, **_timing(run.run_info)}
+            "map_build_s": t_map, "metrics": metrics, "extra": extra,
+            "starts": run_intel_starts(mcap, line_map), **_timing(run.run_info)}
 
 
 def _olin_points(log, run, first: int) -> tuple[np.ndarray, np.ndarray, list[float]]:
@@ -293,6 +294,53 @@ TARGETS = {"intel_pos_mean_m": 0.15, "intel_pos_max_m": 0.6, "intel_heading_mean
 
 def _f(v: float | None, fmt: str = ".3f") -> str:
     return "—" if v is None or (isinstance(v, float) and not np.isfinite(v)) else format(v, fmt)
+
+
+INTEL_STARTS = (100, 300, 500, 700)  # scans skipped before a later global localization
+
+
+def run_intel_starts(mcap: Path, line_map_path: Path) -> list[dict]:
+    """Global localization started later in the Intel log (the first ``k`` scans dropped),
+    same map and parameters: how much the full run's figures owe to where it starts."""
+    import dataclasses
+
+    from fuzzyseg_cli.config import load_config
+    from fuzzyseg_cli.io.linemap import load_line_map
+    from fuzzyseg_cli.io.log import read_log
+    from fuzzyseg_cli.localize import localize
+    from fuzzyseg_cli.report.metrics import run_errors
+
+    log = read_log(mcap)
+    line_map = load_line_map(line_map_path)
+    config = load_config(str(INTEL_CONFIG) if INTEL_CONFIG.is_file() else None)
+    rows = []
+    for k in INTEL_STARTS:
+        sc = log.scans
+        part = dataclasses.replace(log, scans=dataclasses.replace(
+            sc, stamps_ns=sc.stamps_ns[k:], ranges=sc.ranges[k:]))
+        run = localize(part, line_map, config, ("laser",))
+        err = run_errors(run)
+        f = err["first_converged"]
+        row = {"start": k, "cycles": len(run.estimates), "converged": f is not None}
+        if f is not None:
+            pe, he = err["position_error_m"][f:], err["heading_error_deg"][f:]
+            row.update(after_s=(run.estimates.stamps_ns[f] - sc.stamps_ns[k]) * 1e-9,
+                       pos_mean=float(pe.mean()), pos_max=float(pe.max()),
+                       heading_mean=float(he.mean()), over=float(np.mean(pe > 0.6)),
+                       flips=int(np.sum(he > 15.0)))
+        rows.append(row)
+    return rows
+
+
+def _starts_table(rows: list[dict]) -> str:
+    head = ("| first scan | converged after [s] | position mean [m] | position max [m] | "
+            "cycles > 0.6 m | heading mean [°] | cycles with heading error > 15° |\n"
+            "|---|---|---|---|---|---|---|\n")
+    body = "".join(
+        f"| {r['start']} | {_f(r.get('after_s'), '.1f')} | {_f(r.get('pos_mean'))} | "
+        f"{_f(r.get('pos_max'), '.2f')} | {_f(r.get('over'), '.1%')} | "
+        f"{_f(r.get('heading_mean'), '.2f')} | {r.get('flips', '—')} |\n" for r in rows)
+    return head + body
 
 
 def _intel_rows(r: dict) -> list[tuple[str, str, str]]:
@@ -429,6 +477,19 @@ def render_doc(intel: dict | None, olin: dict | None) -> str:
             "is 2.6° median, 5.7° at the 90th percentile and 10.5° at the 99th, nearly "
             "independent of how far the robot moved or turned — hence the per-step heading "
             "blur of the parameters above.\n",
+            "**Started later in the log.** The targets are met by the run above, which "
+            "starts where the log starts. The same map and parameters, with global "
+            "localization started after dropping the first scans, give (errors from each "
+            "run's first converged cycle on):\n",
+            _starts_table(intel["starts"]) + "\n",
+            "These runs are not within the targets, so the full run's figures owe "
+            "something to where it starts. Started at scans 100, 500 and 700, the largest "
+            "errors are at scans 762–776, in the corridor at x ≈ −1.4 m: the belief holds "
+            "both directions along it, each cell keeps one heading set, a view of the two "
+            "side walls (alike either way) can keep the wrong one at the true position, "
+            "and the wall ahead then rules that position out. Started at 500 there are "
+            "also scans 534–541 near (−9, −17) m; started at 300, scans 834–839 near "
+            "(−3.6, −15.6) m.\n",
             "![Intel map](real-data/intel-map.png)\n",
             "![Intel trajectory](real-data/intel/trajectory.png)\n",
             "![Intel errors](real-data/intel/errors.png)\n"]

@@ -208,7 +208,7 @@ class GridConfig:
     #   with reliability r = length / obs_full_length): its floor is 1 − (1 − obs_floor)·r,
     #   so a short segment of clutter missing from the map (chairs, door leaves, people)
     #   cannot knock the true pose down as far as a wall can (0 = every segment has the
-    #   floor obs_floor). Intel: 5 cycles flipped by ~170° without, 3 with; the simulated
+    #   floor obs_floor). Intel: position max 3.17 m without, 0.575 m with; the simulated
     #   benchmarks and Olin are unchanged (their observed segments are longer)
     rho_core_min: float = 0.03  # m, floor on the core half-width of t_rho (unmodelled error)
     rho_support_min: float = 0.10  # m, floor on the support half-width of t_rho
@@ -231,7 +231,7 @@ class GridConfig:
     collinear_angle_deg: float = 5.0  # deg, ... and which are this parallel: a SLAM or
     #   occupancy-grid map breaks one wall into pieces a few degrees and ~10 cm apart, and a
     #   wall seen across such a break fits only a pose shifted along it (Intel with 3 cm /
-    #   1°: six cycles 0.64-0.75 m off; the simulated benchmarks and Olin are unchanged)
+    #   1°: cycles up to 0.75 m off; the simulated benchmarks and Olin are unchanged)
     # --- update
     sonar_heading_extra_deg: float = 8.0  # deg, added to a sonar observation's heading set:
     #   sonar lines are off by 1.3° rms and biased at corners; with 0 they pulled the office
@@ -272,6 +272,8 @@ class GridConfig:
     #   this from the previous one moved by odometry is instead the centre of the top cells
     #   this close to it, if there are any (0 = always the centre of the highest blob):
     #   breaks the tie of a plateau, e.g. along a corridor
+    track_angle_deg: float = 30.0  # deg, ... or turn farther than this from it: in a
+    #   corridor the plateau holds both directions along it, and their mean can flip
     peak_threshold: float = 0.8  # -, cells above this height form the region of highest poss.
     box_threshold: float = 0.05  # -, cells (and headings) above this possibility span the box
     reliability_threshold: float = 0.5  # -, converged needs at least this reliability

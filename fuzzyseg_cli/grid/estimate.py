@@ -6,9 +6,9 @@ Never changes the belief.
   highest possibility: the connected blob of cells with ``h ≥ peak_threshold · max h``
   holding the maximum; heading = circular mean of their trapezoid centres (weights h).
   **Tracking** (with a ``prior``, the previous estimate moved by odometry): when that
-  centre lies more than ``track_radius`` from the prior and top cells within
-  ``track_radius`` of the prior hold its heading, the pose is the centre of gravity of
-  those cells instead. Every top cell is (nearly) fully possible, so this only breaks
+  pose lies more than ``track_radius`` from the prior or turned more than
+  ``track_angle_deg`` from it, and top cells within ``track_radius`` of the prior hold its
+  heading, the pose is the centre of gravity of those cells instead. Every top cell is (nearly) fully possible, so this only breaks
   the tie a plateau leaves — along a corridor, whose walls say nothing of the position
   along it, the centre of the whole plateau is metres from the robot, while the pose the
   motion leads to is one of its points. Reliability, convergence and box are unchanged:
@@ -180,7 +180,9 @@ def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None
         half = np.where(k >= FULL, FULL, s - alpha * (s - k))
         box_t = heading_interval(grid.heading[hr, hc].astype(float), half)
     if (prior is not None and config.track_radius > 0
-            and math.hypot(x - prior[0], y - prior[1]) > config.track_radius):
+            and (math.hypot(x - prior[0], y - prior[1]) > config.track_radius
+                 or abs(math.remainder(theta - prior[2], 2 * math.pi))
+                 > math.radians(config.track_angle_deg))):
         tracked = _tracked(grid, top, np.asarray(prior, float), config.track_radius)
         if tracked is not None:
             x, y, theta = tracked

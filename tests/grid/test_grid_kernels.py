@@ -232,3 +232,22 @@ def test_collinear_extents_join_pieces_of_one_wall_far_from_the_origin() -> None
     _, _, loose = collinear_extents(m, p, phi, 1.2)
     assert tight == pytest.approx(np.linalg.norm(m.ends - m.starts, axis=1))
     assert loose[0] == pytest.approx(17.33 - 13.03, abs=0.05)
+
+
+def test_tracking_keeps_the_direction_the_robot_was_going() -> None:
+    # a blob holding both directions along a corridor (five cells facing -x, four facing
+    # +x): its mean heading is -x; with a prior facing +x the estimate keeps +x
+    cfg = GridConfig()
+    g = PossibilityGrid.ignorance(BOX, cfg)
+    r, c = _peak(g, 2.05, 2.05, 0.0)
+    for n, (dr, dc) in enumerate([(i, j) for i in (-1, 0, 1) for j in (-1, 0, 1)]):
+        g.height[r + dr, c + dc] = 1.0
+        g.heading[r + dr, c + dc] = math.pi if n % 2 == 0 else 0.0
+        g.core[r + dr, c + dc], g.support[r + dr, c + dc] = 0.02, 0.05
+    plain = estimate(g, cfg)
+    assert abs(abs(plain[0][2]) - math.pi) < 0.05
+    tracked = estimate(g, cfg, np.array([2.05, 2.05, 0.03]))
+    assert abs(tracked[0][2]) < 0.05
+    assert math.hypot(tracked[0][0] - 2.05, tracked[0][1] - 2.05) < 0.1
+    loose = dataclasses.replace(cfg, track_angle_deg=190.0)  # turning never counts
+    assert np.allclose(estimate(g, loose, np.array([2.05, 2.05, 0.03]))[0], plain[0])
