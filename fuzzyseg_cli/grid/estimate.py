@@ -8,11 +8,12 @@ Never changes the belief.
   **Tracking** (with a ``prior``, the previous estimate moved by odometry): when that
   pose lies more than ``track_radius`` from the prior or turned more than
   ``track_angle_deg`` from it, and top cells within ``track_radius`` of the prior hold its
-  heading, the pose is the centre of gravity of those cells instead. Every top cell is (nearly) fully possible, so this only breaks
-  the tie a plateau leaves — along a corridor, whose walls say nothing of the position
-  along it, the centre of the whole plateau is metres from the robot, while the pose the
-  motion leads to is one of its points. Reliability, convergence and box are unchanged:
-  they still report the plateau.
+  heading, the pose is the centre of gravity of those cells instead. Every top cell is
+  (nearly) fully possible, so this only breaks the tie a plateau leaves: along a
+  corridor, whose walls say nothing of the position along it nor of which way along it
+  the robot faces, the centre of the whole plateau can be metres from the robot (or
+  face backwards), while the pose the motion leads to is one of its points.
+  Reliability, convergence and box are unchanged: they still report the plateau.
 * Rival: the highest cell farther than ``rival_distance`` from that blob.
 * Reliability = ``(max h − max(max b, rival)) · min(1, peak_area_ref / blob area)``: high
   only when the blob clearly beats the bias and every other place, *and* is small.
