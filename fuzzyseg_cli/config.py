@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import FuzzysegError
+from .io.files import read_text
 
 
 @dataclass
@@ -327,8 +328,8 @@ def _coerce(section: str, name: str, current: Any, value: Any) -> Any:
                 raise ValueError
             return v
         if isinstance(current, tuple):
-            if isinstance(value, str):
-                value = [v for v in value.split(",") if v]
+            if isinstance(value, str):  # "0.2,0,0", or as printed: "[0.2, 0.0, 0.0]", "(…)"
+                value = [v.strip() for v in value.strip().strip("()[]").split(",") if v.strip()]
             return tuple(type(current[0])(v) for v in value) if current else tuple(value)
         return type(current)(value) if current is not None else value
     except (TypeError, ValueError):
@@ -374,10 +375,8 @@ def load_config(path: str | Path | None = None, sets: tuple[str, ...] | list[str
     config = Config()
     if path is not None:
         try:
-            data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise FuzzysegError(f"{path}: no such config file") from None
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            data = tomllib.loads(read_text(path, "config file"))
+        except tomllib.TOMLDecodeError as exc:
             raise FuzzysegError(f"{path}: not valid TOML ({exc})") from None
         config = apply_overrides(config, data)
     if sets:

@@ -40,7 +40,8 @@ class LaserScans:
 
     ``ranges`` float32 (N, B) in metres, NaN or inf where there is no return.
     Beam ``i`` points at ``angle_min + i * angle_increment`` in the laser frame.
-    ``mount`` is the laser pose (x, y, yaw) in ``base_link``.
+    ``mount`` is the laser pose (x, y, yaw) in ``base_link``. The laser frame is upright:
+    a laser mounted upside down is stored as an upright one at its planar pose sees it.
     """
 
     stamps_ns: np.ndarray

@@ -2,15 +2,16 @@
 
 import pytest
 
-from fuzzyseg_cli.config import Config, load_config
+from fuzzyseg_cli.config import Config, apply_overrides, load_config
 from fuzzyseg_cli.errors import FuzzysegError
 
 
-def test_defaults_have_every_section():
+def test_every_flat_parameter_round_trips_through_set():
+    # `fuzzyseg params` prints flat() values; feeding them back with --set gives the config
     cfg = Config()
     assert set(cfg.to_dict()) == {"sim", "laser", "sonar", "fusion", "grid"}
-    assert cfg.grid.cell_size == pytest.approx(0.10)
-    assert all(isinstance(v, str) for v in cfg.flat().values())
+    back = load_config(None, [f"{k}={v}" for k, v in cfg.flat().items()])
+    assert back == cfg
 
 
 def test_toml_then_set_overrides(tmp_path):
@@ -19,7 +20,9 @@ def test_toml_then_set_overrides(tmp_path):
     cfg = load_config(path, ["grid.cell_size=0.05"])
     assert cfg.grid.cell_size == pytest.approx(0.05)
     assert cfg.sim.seed == 7
-    assert Config().grid.cell_size == pytest.approx(0.10)  # defaults untouched
+    base = Config()
+    apply_overrides(base, {"grid": {"cell_size": "0.3"}})
+    assert base == Config()  # overrides make a new config; the one given is untouched
 
 
 @pytest.mark.parametrize("sets, words", [
@@ -38,5 +41,7 @@ def test_bad_toml_file(tmp_path):
     path.write_text("[grid\n")
     with pytest.raises(FuzzysegError, match="not valid TOML"):
         load_config(path)
-    with pytest.raises(FuzzysegError, match="no such config file"):
+    with pytest.raises(FuzzysegError, match=r"no such file \(the config file\)"):
         load_config(tmp_path / "missing.toml")
+    with pytest.raises(FuzzysegError, match="cannot read config file"):
+        load_config(tmp_path)  # a folder, not a file

@@ -150,6 +150,16 @@ def _planar(m: np.ndarray) -> np.ndarray:
     return np.array([m[0, 3], m[1, 3], math.atan2(m[1, 0], m[0, 0])])
 
 
+def _turn_upright(scans: LaserScans) -> None:
+    """Scans of a laser mounted upside down (its z axis pointing down), in place, as an
+    upright laser at the same planar pose sees them: seen from above it sweeps clockwise,
+    so beam ``i`` at ``a_i`` points at ``yaw − a_i``; the beams are reversed and the angles
+    negated, keeping the increment positive."""
+    n = scans.ranges.shape[1]
+    scans.angle_min = -(scans.angle_min + (n - 1) * scans.angle_increment)
+    scans.ranges = np.ascontiguousarray(scans.ranges[:, ::-1])
+
+
 def _tree_from(edges: Iterable[tuple[str, str, np.ndarray]], root: str) -> dict[str, np.ndarray]:
     """Transform root -> frame of every frame reachable through ``edges`` (parent, child, T)."""
     adj: dict[str, list[tuple[str, np.ndarray]]] = defaultdict(list)
@@ -828,6 +838,8 @@ def read_log(path: str | Path, *, scan_topic: str | None = "/scan",
                 raise FuzzysegError(f"{bag.path}: topic {scan_topic} has no messages")
             scans = _decode_scans(bag, scan_topic, times, raws)
             scans.mount = mount(scans.frame_id)
+            if scans.frame_id in tree and tree[scans.frame_id][2, 2] < 0:
+                _turn_upright(scans)
         sonar = None
         if use_sonar and bulk[sonar_topic][1]:
             sonar = _decode_sonar(bag, sonar_topic, *bulk[sonar_topic], tree, mount)

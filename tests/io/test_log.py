@@ -13,6 +13,7 @@ from mcap.writer import Writer
 from rosbags.highlevel import AnyReader
 
 from fuzzyseg_cli.errors import FuzzysegError
+from fuzzyseg_cli.geometry import wrap_angle as wrap
 from fuzzyseg_cli.io.linemap import LineMap
 from fuzzyseg_cli.io.log import (
     log_info,
@@ -40,10 +41,6 @@ DATASETS = Path("/work/shared/datasets/ros2")
 DOCTOR = Path(sys.executable).with_name("pymcap-cli")
 if not DOCTOR.exists() and shutil.which("pymcap-cli"):
     DOCTOR = Path(shutil.which("pymcap-cli"))
-
-
-def wrap(a):
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
 def small_map():
@@ -323,7 +320,7 @@ def write_foreign_bag(path, use_chunking=True):
 
         s = math.sqrt(0.5)
         # base_footprint -> base_link: up 0.1; base_link -> lidar: forward 0.2, yawed 90°,
-        # mounted upside down (rolled 180°), which flips its planar heading to -90°.
+        # mounted upside down (rolled 180°): its beams sweep clockwise seen from above.
         q_roll_yaw = (s, s, 0.0, 0.0)  # yaw 90° then roll 180° about the lidar x axis
         put("/tf_static", new("tf2_msgs/msg/TFMessage", transforms=[
             tf("base_footprint", "base_link", (0, 0, 0.1), (0, 0, 0, 1)),
@@ -354,7 +351,14 @@ def test_foreign_bag_tf_chain_and_odometry_from_tf(tmp_path, use_chunking):
     assert np.isnan(log.scans.ranges[:, 3]).all() and np.isnan(log.scans.ranges[:, 4]).all()
     mount = log.scans.mount
     np.testing.assert_allclose(mount[:2], [0.2, 0.05], atol=1e-12)
-    assert abs(wrap(mount[2] - math.pi / 2)) < 1e-9 or abs(wrap(mount[2] + math.pi / 2)) < 1e-9
+    assert abs(wrap(mount[2] - math.pi / 2)) < 1e-9
+    # upside down: the beam logged first (angle_min = -180°, range 1 m) points at
+    # 90° + 180° = -90° in base_link, the one logged second (range 2 m, -135°) at -135°
+    s = log.scans
+    assert np.all(np.diff(s.angles) > 0)
+    base = {float(s.ranges[0, i]): wrap(mount[2] + s.angles[i]) for i in range(8)}
+    assert base[1.0] == pytest.approx(-math.pi / 2)
+    assert base[2.0] == pytest.approx(-3 * math.pi / 4)
     assert len(log.odom) == 5 and log.odom.frame_id == "odom"
     np.testing.assert_allclose(log.odom.poses[:, 0], 0.1 * np.arange(5), atol=1e-12)
     assert log.sonar is None and log.ground_truth is None and log.line_map is None
