@@ -34,12 +34,8 @@ from .grid.predict import predict
 from .grid.update import moved_enough, update
 from .io.linemap import LineMap
 from .records import BeliefSnapshot, Estimates, LocalizationRun, Log
-from .segments import interpolate_odometry
+from .segments import SonarFeed, check_sensors, interpolate_odometry, scan_segments
 from .segments.fit import SONAR, FuzzySegments, transform_segments
-from .segments.laser import extract_laser_segments
-from .segments.sonar import SonarRing
-
-SENSORS = ("laser", "sonar")
 
 
 def clip_to_range(segs: FuzzySegments, radius: float) -> FuzzySegments:
@@ -69,6 +65,9 @@ def clip_to_range(segs: FuzzySegments, radius: float) -> FuzzySegments:
     return out
 
 
+PENDING_LENGTH_ERROR = 0.05  # -, odometric length error per metre not yet in the grid
+
+
 def _moved_box(est: tuple, pending: np.ndarray) -> tuple:
     """The estimate moved by the robot-frame increment ``pending`` not yet in the grid."""
     pose, rel, conv, bx, by, bt = est
@@ -78,7 +77,9 @@ def _moved_box(est: tuple, pending: np.ndarray) -> tuple:
     moved = compose(pose, pending)
     shift = moved[:2] - pose[:2]
     half = 0.5 * (bt[1] - bt[0])
-    grow = dist * min(1.0, abs(math.sin(min(half, math.pi / 2)))) + 0.5 * dist * 0.1
+    # the heading interval swings the moved pose sideways; the length error is a share of
+    # the distance
+    grow = dist * math.sin(min(half, math.pi / 2)) + dist * PENDING_LENGTH_ERROR
     bx = np.array([bx[0] + shift[0] - grow, bx[1] + shift[0] + grow])
     by = np.array([by[0] + shift[1] - grow, by[1] + shift[1] + grow])
     if bt[1] - bt[0] < 2 * math.pi - 1e-9:
@@ -97,9 +98,7 @@ def localize(log: Log, line_map: LineMap, config: Config,
     ``run_info`` (``cycles``, ``cpu_s``, ``wall_s``, ``log_start_ns``, ``log_end_ns``,
     ``log_duration_s``, ms per cycle in the global and tracking phases, the config).
     """
-    bad = [s for s in sensors if s not in SENSORS]
-    if bad or not sensors:
-        raise FuzzysegError(f"unknown sensors {bad or sensors!r} (known: {', '.join(SENSORS)})")
+    sensors = check_sensors(sensors)
     gcfg = config.grid
     use_laser = "laser" in sensors and log.scans is not None and len(log.scans) > 0
     use_sonar = "sonar" in sensors and log.sonar is not None and len(log.sonar) > 0
@@ -120,16 +119,7 @@ def localize(log: Log, line_map: LineMap, config: Config,
                         laser_range=log.scans.range_max if use_laser else None,
                         sonar_range=log.sonar.max_range if use_sonar else None)
     local_map = fusion.LocalMap(config.fusion)
-    ring = None
-    if use_sonar:
-        sn = log.sonar
-        ring = SonarRing(sn.mounts, sn.max_range, config.sonar)
-        s_odom, s_odometer = interpolate_odometry(log.odom, sn.stamps_ns)
-        s_next = 0
-    if use_laser:
-        angles = log.scans.angles
-        mount = np.asarray(log.scans.mount, dtype=float)
-        r_lo, r_hi = float(log.scans.range_min), float(log.scans.range_max)
+    sonar = SonarFeed(log, config.sonar) if use_sonar else None
 
     poses = np.zeros((n, 3))
     rel = np.zeros(n)
@@ -148,13 +138,8 @@ def localize(log: Log, line_map: LineMap, config: Config,
         c0 = time.process_time()
         t = int(stamps[i])
         pose_o = odom[i]
-        if ring is not None:
-            while s_next < len(sn) and sn.stamps_ns[s_next] <= t:
-                if sn.ranges[s_next] > sn.min_range:  # blanked readings carry no echo
-                    ring.add(int(sn.stamps_ns[s_next]), int(sn.sensor[s_next]),
-                             float(sn.ranges[s_next]), s_odom[s_next],
-                             float(s_odometer[s_next]))
-                s_next += 1
+        if sonar is not None:
+            sonar.feed(t)
         pending = np.zeros(3) if ref is None else relative(ref, pose_o)
         if ref is None or moved_enough(pending, gcfg):
             # Like AMCL, readings are processed only once the robot has moved or turned
@@ -162,15 +147,10 @@ def localize(log: Log, line_map: LineMap, config: Config,
             # in between halves the work at walking speed.
             parts: list[FuzzySegments] = []
             if use_laser:
-                r = log.scans.ranges[i]
-                r = np.where((r > r_lo) & (r < r_hi), r, np.nan)
-                segs = extract_laser_segments(r, angles, mount, config.laser, t)
-                if len(segs):
-                    parts.append(transform_segments(segs, pose_o))
-            if ring is not None:
-                sseg = ring.extract(float(odometer[i]), t)
-                if len(sseg):
-                    parts.append(sseg)
+                parts.append(transform_segments(scan_segments(log.scans, i, config.laser),
+                                                pose_o))
+            if sonar is not None:
+                parts.append(sonar.extract(float(odometer[i])))
             local_map.insert(FuzzySegments.concat(parts), float(odometer[i]))
             if ref is not None:
                 window = active_window(grid, gcfg.window_threshold, gcfg.window_margin)
@@ -191,7 +171,7 @@ def localize(log: Log, line_map: LineMap, config: Config,
                     recent.pop(0)
             # once a fix has been reported, the previous estimate moved by the odometry
             # breaks the ties of a plateau (grid/estimate.py, "Tracking")
-            prior = compose(est[0], relative(ref, pose_o)) if tracking else None
+            prior = compose(est[0], pending) if tracking else None
             ref = pose_o.copy()
             pending = np.zeros(3)
             est = estimate(grid, gcfg, prior)

@@ -15,6 +15,8 @@ import numpy as np
 
 from .io.linemap import LineMap
 
+SENSORS = ("laser", "sonar")  # the sensor kinds a log may carry and a command may use
+
 
 @dataclass
 class PoseTrack:

@@ -1,8 +1,9 @@
 """Fuzzy segments from a log's laser scans and sonar readings (SPEC §2–3).
 
 ``fit.py`` holds :class:`FuzzySegments`, the eigenvector fit and the uncertainty
-trapezoids; ``laser.py`` and ``sonar.py`` the two extractors. :func:`segments_from_log`
-runs both over a whole :class:`records.Log`.
+trapezoids; ``laser.py`` and ``sonar.py`` the two extractors. :func:`scan_segments` and
+:class:`SonarFeed` feed them from a :class:`records.Log` one cycle at a time (the
+localizer uses them so); :func:`segments_from_log` runs both over a whole log.
 """
 
 from __future__ import annotations
@@ -12,18 +13,12 @@ from collections.abc import Callable
 import numpy as np
 
 from .. import geometry
-from ..config import Config
+from ..config import Config, LaserSegmentConfig, SonarSegmentConfig
 from ..errors import FuzzysegError
-from ..records import Log, PoseTrack
-from .fit import LASER, SONAR, FuzzySegments, fuzzy_segment_from_points, transform_segments
+from ..records import SENSORS, LaserScans, Log, PoseTrack
+from .fit import FuzzySegments, transform_segments
 from .laser import extract_laser_segments
 from .sonar import SonarRing
-
-__all__ = ["FuzzySegments", "LASER", "SONAR", "SonarRing", "extract_laser_segments",
-           "fuzzy_segment_from_points", "interpolate_odometry", "segments_from_log",
-           "transform_segments"]
-
-SENSORS = ("laser", "sonar")
 
 
 def interpolate_odometry(odom: PoseTrack, stamps_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -38,6 +33,55 @@ def interpolate_odometry(odom: PoseTrack, stamps_ns: np.ndarray) -> tuple[np.nda
     return poses, travelled
 
 
+def check_sensors(sensors: tuple[str, ...]) -> tuple[str, ...]:
+    """``sensors`` as a tuple, or a one-line error naming the unknown ones."""
+    sensors = tuple(sensors)
+    unknown = [s for s in sensors if s not in SENSORS]
+    if unknown or not sensors:
+        raise FuzzysegError(f"unknown sensor(s) {', '.join(map(repr, unknown)) or 'none given'}"
+                            f" (known: {', '.join(SENSORS)})")
+    return sensors
+
+
+def scan_segments(scans: LaserScans, i: int, config: LaserSegmentConfig) -> FuzzySegments:
+    """Fuzzy segments of scan ``i`` in ``base_link``; readings at or outside
+    (``range_min``, ``range_max``) are no returns."""
+    r = np.asarray(scans.ranges[i], dtype=float)
+    r = np.where((r > scans.range_min) & (r < scans.range_max), r, np.nan)
+    return extract_laser_segments(r, scans.angles, np.asarray(scans.mount, dtype=float),
+                                  config, int(scans.stamps_ns[i]))
+
+
+class SonarFeed:
+    """A log's sonar readings fed in time order into a :class:`SonarRing` (frame ``odom``,
+    each reading placed with the odometric pose interpolated at its stamp)."""
+
+    def __init__(self, log: Log, config: SonarSegmentConfig) -> None:
+        son = log.sonar
+        order = np.argsort(son.stamps_ns, kind="stable")
+        self._stamps = np.asarray(son.stamps_ns, dtype=np.int64)[order]
+        self._sensor = np.asarray(son.sensor, dtype=np.int64)[order]
+        self._range = np.asarray(son.ranges, dtype=float)[order]
+        self._pose, self._travelled = interpolate_odometry(log.odom, self._stamps)
+        self._min_range = float(son.min_range)
+        self._next = 0
+        self.ring = SonarRing(son.mounts, son.max_range, config)
+
+    def feed(self, stamp_ns: int) -> None:
+        """Add every reading stamped up to ``stamp_ns`` not added yet (blanked readings,
+        at or below the minimum range, carry no echo and are skipped)."""
+        upto = int(np.searchsorted(self._stamps, stamp_ns, side="right"))
+        for j in range(self._next, upto):
+            if self._range[j] > self._min_range:
+                self.ring.add(int(self._stamps[j]), int(self._sensor[j]), float(self._range[j]),
+                              self._pose[j], float(self._travelled[j]))
+        self._next = max(self._next, upto)
+
+    def extract(self, odom_travelled: float) -> FuzzySegments:
+        """The ring's new segments (``odom``); see :meth:`SonarRing.extract`."""
+        return self.ring.extract(odom_travelled)
+
+
 def segments_from_log(log: Log, config: Config, sensors: tuple[str, ...] = ("laser", "sonar"),
                       progress: Callable[[int, int], None] | None = None
                       ) -> tuple[np.ndarray, list[FuzzySegments], list[FuzzySegments]]:
@@ -50,11 +94,7 @@ def segments_from_log(log: Log, config: Config, sensors: tuple[str, ...] = ("las
     interpolated at that stamp. A sensor not asked for gives empty sets. ``progress``
     is called as ``progress(done, total)``.
     """
-    sensors = tuple(sensors)
-    unknown = [s for s in sensors if s not in SENSORS]
-    if unknown or not sensors:
-        raise FuzzysegError(f"unknown sensor(s) {', '.join(map(repr, unknown)) or 'none given'}"
-                            f" (known: {', '.join(SENSORS)})")
+    sensors = check_sensors(sensors)
     has_scans = log.scans is not None and len(log.scans) > 0
     has_sonar = log.sonar is not None and len(log.sonar) > 0
     if "laser" in sensors and not has_scans:
@@ -74,36 +114,13 @@ def segments_from_log(log: Log, config: Config, sensors: tuple[str, ...] = ("las
     sonar_out: list[FuzzySegments] = [FuzzySegments.empty() for _ in range(n)]
     poses, travelled = interpolate_odometry(log.odom, stamps)
 
-    ring = None
-    if "sonar" in sensors:
-        son = log.sonar
-        order = np.argsort(son.stamps_ns, kind="stable")
-        r_stamps = np.asarray(son.stamps_ns, dtype=np.int64)[order]
-        r_sensor = np.asarray(son.sensor, dtype=np.int64)[order]
-        r_range = np.asarray(son.ranges, dtype=float)[order]
-        r_pose, r_trav = interpolate_odometry(log.odom, r_stamps)
-        ring = SonarRing(son.mounts, son.max_range, config.sonar)
-        upto = np.searchsorted(r_stamps, stamps, side="right")
-        nxt = 0
-    if "laser" in sensors:
-        scans = log.scans
-        angles = scans.angles
-        mount = np.asarray(scans.mount, dtype=float)
-        lo, hi = float(scans.range_min), float(scans.range_max)
-
+    feed = SonarFeed(log, config.sonar) if "sonar" in sensors else None
     for i in range(n):
         if "laser" in sensors:
-            r = np.asarray(scans.ranges[i], dtype=float)
-            r = np.where((r > lo) & (r < hi), r, np.nan)
-            laser_out[i] = extract_laser_segments(r, angles, mount, config.laser,
-                                                  int(stamps[i]))
-        if ring is not None:
-            for j in range(nxt, upto[i]):
-                if r_range[j] > son.min_range:
-                    ring.add(int(r_stamps[j]), int(r_sensor[j]), float(r_range[j]), r_pose[j],
-                             float(r_trav[j]))
-            nxt = upto[i]
-            segs = ring.extract(float(travelled[i]), int(stamps[i]))
+            laser_out[i] = scan_segments(log.scans, i, config.laser)
+        if feed is not None:
+            feed.feed(int(stamps[i]))
+            segs = feed.extract(float(travelled[i]))
             sonar_out[i] = transform_segments(segs, geometry.inverse(poses[i]))
         if progress is not None:
             progress(i + 1, n)

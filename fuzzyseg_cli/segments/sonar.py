@@ -137,14 +137,13 @@ class SonarRing:
         self._count += 1
         self._next[sensor] = (cell + 1) % self.points.shape[1]
 
-    def extract(self, odom_travelled: float, stamp_ns: int) -> FuzzySegments:
+    def extract(self, odom_travelled: float) -> FuzzySegments:
         """Segments in ``odom`` that contain a reading newer than the last extraction.
 
         ``odom_travelled`` [m]: the odometric distance travelled now, for ``t3``.
         ``tρ = t1 ⊕ t2 ⊕ t3``: ``t2`` from the mean range (eq. 6), ``t3`` from the distance
-        travelled since the oldest reading of the segment (eq. 7). ``stamp_ns`` is the
-        time of the extraction (not stored in the segments, which carry their oldest
-        reading's stamp). ``t1``'s offset error is taken as seen from the robot's latest
+        travelled since the oldest reading of the segment (eq. 7). The segments carry
+        their oldest reading's stamp. ``t1``'s offset error is taken as seen from the robot's latest
         position (the segments are used in ``base_link``), not from the ``odom`` origin.
         """
         cfg = self.config

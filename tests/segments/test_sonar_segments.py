@@ -26,7 +26,7 @@ def test_side_looking_wall_trace_gives_one_segment_along_the_wall():
     cfg = SonarSegmentConfig()
     ring = SonarRing(MOUNTS, 5.0, cfg)
     drive_along_wall(ring, 20)
-    segs = ring.extract(odom_travelled=19 * 0.12, stamp_ns=5_000_000_000)
+    segs = ring.extract(odom_travelled=19 * 0.12)
     assert len(segs) == 1
     assert segs.source[0] == SONAR
     assert segs.rho[0] == pytest.approx(1.5, abs=0.06)
@@ -41,16 +41,17 @@ def test_side_looking_wall_trace_gives_one_segment_along_the_wall():
 def test_the_same_readings_are_not_returned_twice():
     ring = SonarRing(MOUNTS, 5.0, SonarSegmentConfig())
     drive_along_wall(ring, 20)
-    assert len(ring.extract(2.3, 1)) == 1
-    assert len(ring.extract(2.3, 2)) == 0  # nothing new
+    assert len(ring.extract(2.3)) == 1
+    assert len(ring.extract(2.3)) == 0  # nothing new
     drive_along_wall(ring, 1, seed=9, t0=6_000_000_000)  # one new reading on the same wall
-    # a new reading at x = 0 again is far from the trace's end: no new segment either way,
+    # a new reading at x = 0 again is far from the trace's end: no new segment
+    assert len(ring.extract(2.4)) == 0
     # but a reading that continues the trace is new evidence
     ring2 = SonarRing(MOUNTS, 5.0, SonarSegmentConfig())
     drive_along_wall(ring2, 20)
-    ring2.extract(2.3, 1)
+    ring2.extract(2.3)
     ring2.add(7, 0, 1.25, np.array([20 * 0.12, 0.0, 0.0]), 2.4)
-    again = ring2.extract(2.4, 8)
+    again = ring2.extract(2.4)
     assert len(again) == 1 and again.k[0] >= 10
 
 
@@ -58,7 +59,7 @@ def test_buffer_keeps_the_newest_m_readings():
     cfg = SonarSegmentConfig(buffer_size=8)
     ring = SonarRing(MOUNTS, 5.0, cfg)
     drive_along_wall(ring, 30)
-    segs = ring.extract(30 * 0.12, 1)
+    segs = ring.extract(30 * 0.12)
     assert len(segs) == 1 and segs.k[0] <= 8
     assert min(segs.start[0, 0], segs.end[0, 0]) > 21 * 0.12  # only the last 8 readings
 
@@ -70,7 +71,7 @@ def test_long_and_invalid_readings_are_ignored():
         x = i * 0.12
         ring.add(i, 0, 3.5, np.array([x, 0.0, 0.0]), x)  # beyond the threshold
         ring.add(i, 1, float("nan"), np.array([x, 0.0, 0.0]), x)
-    assert len(ring.extract(2.4, 100)) == 0
+    assert len(ring.extract(2.4)) == 0
 
 
 def test_grouping_splits_at_a_corner_and_rejects_a_jump():
