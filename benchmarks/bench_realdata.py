@@ -29,8 +29,13 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from fuzzyseg_cli.io.linemap import LineMap
+    from fuzzyseg_cli.records import Log
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "docs" / "configs"
@@ -50,40 +55,6 @@ def datasets_dir() -> Path | None:
 
 
 # --- pure numerics ----------------------------------------------------------------------
-
-def point_segment_distances(points: np.ndarray, starts: np.ndarray, ends: np.ndarray,
-                            chunk: int = 4096) -> np.ndarray:
-    """Distance [m] of each point (N, 2) to the nearest of the segments ``starts``→``ends``
-    (M, 2), all in one frame. Returns (N,); inf when there are no segments."""
-    points = np.asarray(points, dtype=float).reshape(-1, 2)
-    starts = np.asarray(starts, dtype=float).reshape(-1, 2)
-    ends = np.asarray(ends, dtype=float).reshape(-1, 2)
-    out = np.full(len(points), np.inf)
-    if len(starts) == 0:
-        return out
-    d = ends - starts
-    dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-18)
-    for lo in range(0, len(points), chunk):
-        p = points[lo:lo + chunk, None, :] - starts[None, :, :]  # (n, M, 2)
-        t = np.clip(np.einsum("nmj,mj->nm", p, d) / dd, 0.0, 1.0)
-        r = p - t[..., None] * d[None, :, :]
-        out[lo:lo + chunk] = np.sqrt(np.min(np.einsum("nmj,nmj->nm", r, r), axis=1))
-    return out
-
-
-def scan_points_in_map(ranges: np.ndarray, angles: np.ndarray, mount: np.ndarray,
-                       pose: np.ndarray, range_min: float, range_max: float) -> np.ndarray:
-    """The valid returns of one scan (ranges (B,) [m] at ``angles`` (B,) [rad] in the laser
-    frame) as points (K, 2) in ``map``, through ``pose`` (base_link in map) ⊕ ``mount``
-    (laser in base_link). Valid: finite, within [range_min, range_max)."""
-    r = np.asarray(ranges, dtype=float)
-    ok = np.isfinite(r) & (r >= range_min) & (r < range_max)
-    r, a = r[ok], np.asarray(angles, dtype=float)[ok]
-    lx = mount[0] + r * np.cos(a + mount[2])
-    ly = mount[1] + r * np.sin(a + mount[2])
-    c, s = np.cos(pose[2]), np.sin(pose[2])
-    return np.stack([pose[0] + c * lx - s * ly, pose[1] + s * lx + c * ly], axis=-1)
-
 
 def wall_distance_stats(distances: np.ndarray) -> dict[str, float | int]:
     """Median, 90th percentile, mean [m] and share within 10 cm of a set of distances."""
@@ -179,11 +150,14 @@ def run_intel(data: Path, work: Path, figures: Path) -> dict:
             "path_m": float(np.hypot(*np.diff(ref[:, :2], axis=0).T).sum()),
             "map_segments": len(m), "map_length_m": float(m.lengths.sum()),
             "map_build_s": t_map, "metrics": metrics, "extra": extra,
-            "starts": run_intel_starts(mcap, line_map), **_timing(run.run_info)}
+            "starts": run_intel_starts(log, m), **_timing(run.run_info)}
 
 
 def _olin_points(log, run, first: int) -> tuple[np.ndarray, np.ndarray, list[float]]:
     """Every valid scan point after convergence in ``map``, its wall distance, per-scan medians."""
+    from fuzzyseg_cli.report.metrics import scan_points
+    from fuzzyseg_cli.sim.route import distance_to_segments
+
     s, e, m = log.scans, run.estimates, run.line_map
     index = {int(t): i for i, t in enumerate(s.stamps_ns)}
     pts, dist, medians = [], [], []
@@ -191,9 +165,8 @@ def _olin_points(log, run, first: int) -> tuple[np.ndarray, np.ndarray, list[flo
         i = index.get(int(e.stamps_ns[k]))
         if i is None:
             continue
-        p = scan_points_in_map(s.ranges[i], s.angles, np.asarray(s.mount, float), e.poses[k],
-                               s.range_min, s.range_max)
-        d = point_segment_distances(p, m.starts, m.ends)
+        p = scan_points(s, i, e.poses[k])
+        d = distance_to_segments(p, m.starts, m.ends)
         pts.append(p)
         dist.append(d)
         if len(d):
@@ -299,19 +272,15 @@ def _f(v: float | None, fmt: str = ".3f") -> str:
 INTEL_STARTS = (100, 300, 500, 700)  # scans skipped before a later global localization
 
 
-def run_intel_starts(mcap: Path, line_map_path: Path) -> list[dict]:
+def run_intel_starts(log: Log, line_map: LineMap) -> list[dict]:
     """Global localization started later in the Intel log (the first ``k`` scans dropped),
     same map and parameters: how much the full run's figures owe to where it starts."""
     import dataclasses
 
     from fuzzyseg_cli.config import load_config
-    from fuzzyseg_cli.io.linemap import load_line_map
-    from fuzzyseg_cli.io.log import read_log
     from fuzzyseg_cli.localize import localize
     from fuzzyseg_cli.report.metrics import run_errors
 
-    log = read_log(mcap)
-    line_map = load_line_map(line_map_path)
     config = load_config(str(INTEL_CONFIG) if INTEL_CONFIG.is_file() else None)
     rows = []
     for k in INTEL_STARTS:

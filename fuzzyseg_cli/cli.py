@@ -17,18 +17,15 @@ from pathlib import Path
 import click
 
 from . import __version__
-from .config import Config, load_config
+from .config import load_config
 from .errors import FuzzysegError
+from .io.files import file_stem
+from .records import SENSORS
 
 LOGS = Path("logs")
-SENSORS = ("laser", "sonar")
 
 
 # --- helpers shared by the commands -----------------------------------------------------
-
-def _config(config_path: str | None, sets: tuple[str, ...]) -> Config:
-    return load_config(config_path, sets)
-
 
 def _sensors(text: str) -> tuple[str, ...]:
     names = tuple(s.strip() for s in text.split(",") if s.strip())
@@ -36,15 +33,6 @@ def _sensors(text: str) -> tuple[str, ...]:
     if bad or not names:
         raise FuzzysegError(f"--sensors {text!r}: choose from {','.join(SENSORS)}")
     return names
-
-
-def _stem(path: str | Path) -> str:
-    """File name without ``.mcap``, ``.localized``, ``.log.gz`` endings; a bag folder's name."""
-    name = Path(path).name
-    for suffix in (".gz", ".log", ".mcap", ".localized", ".segments", ".db3"):
-        if name.endswith(suffix):
-            name = name[: -len(suffix)]
-    return name or "log"
 
 
 class Progress:
@@ -154,9 +142,9 @@ def simulate(world: str, duration: float | None, seed: int | None, route: str | 
     from .io.log import write_log
     from .sim.route import load_route
     from .sim.simulate import simulate as run_simulation
-    from .sim.worlds import load_world
+    from .sim.worlds import load_world, world_name
 
-    cfg = _config(config_path, sets)
+    cfg = load_config(config_path, sets)
     sim = cfg.sim
     if duration is not None:
         if duration <= 0:
@@ -166,7 +154,7 @@ def simulate(world: str, duration: float | None, seed: int | None, route: str | 
         sim = dataclasses.replace(sim, seed=seed)
     line_map = load_world(world)
     waypoints = load_route(route) if route else None
-    name = Path(world).stem if world.endswith(".json") else world
+    name = world_name(world)
     target = Path(out) if out else LOGS / f"{name}-seed{sim.seed}.mcap"
     progress = Progress("simulate", quiet)
     t0 = time.perf_counter()
@@ -199,7 +187,7 @@ def segments(log_path: str, out: str | None, sensors: str, as_json: bool, scan_t
       fuzzyseg segments logs/office-seed0.mcap
       fuzzyseg segments logs/office-seed0.mcap --sensors laser --out /tmp/seg.mcap
     """
-    cfg = _config(config_path, sets)
+    cfg = load_config(config_path, sets)
     use = _sensors(sensors)
     import numpy as np
 
@@ -207,7 +195,7 @@ def segments(log_path: str, out: str | None, sensors: str, as_json: bool, scan_t
     from .segments import segments_from_log
 
     log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame)
-    target = Path(out) if out else LOGS / f"{_stem(log_path)}.segments.mcap"
+    target = Path(out) if out else LOGS / f"{file_stem(log_path)}.segments.mcap"
     progress = Progress("segments", quiet or as_json)
     t0 = time.process_time()
     stamps, laser, sonar = segments_from_log(log, cfg, use, progress=progress)
@@ -264,7 +252,7 @@ def map_cmd(log_path: str | None, poses: str, from_grid: str | None, sensors: st
     """
     from .io.linemap import save_line_map
 
-    cfg = _config(config_path, sets)
+    cfg = load_config(config_path, sets)
     reference = None
     if from_grid:
         from .io.rosmap import load_ros_map
@@ -298,7 +286,7 @@ def map_cmd(log_path: str | None, poses: str, from_grid: str | None, sensors: st
         progress = Progress("map", quiet)
         line_map = build_global_map(log, track, cfg, _sensors(sensors), progress=progress)
         progress.close()
-        target = Path(out) if out else LOGS / f"{_stem(log_path)}.map.json"
+        target = Path(out) if out else LOGS / f"{file_stem(log_path)}.map.json"
     save_line_map(line_map, target)
     _say(quiet, f"wrote {target} ({len(line_map)} segments, {line_map.lengths.sum():.1f} m)")
     if plot:
@@ -330,7 +318,7 @@ def localize(log_path: str, map_path: str | None, sensors: str, out: str | None,
       fuzzyseg localize logs/office-seed0.mcap --sensors laser --out logs/laser-only.localized.mcap
       fuzzyseg localize bag_folder/ --map floor.yaml --set grid.cell_size=0.05
     """
-    cfg = _config(config_path, sets)
+    cfg = load_config(config_path, sets)
     use = _sensors(sensors)
     from .io.log import write_results
     from .localize import localize as run_localization
@@ -343,13 +331,11 @@ def localize(log_path: str, map_path: str | None, sensors: str, out: str | None,
         line_map = log.line_map
     else:
         raise FuzzysegError(f"{log_path}: the log carries no map.json; give --map MAP")
-    target = Path(out) if out else LOGS / f"{_stem(log_path)}.localized.mcap"
+    target = Path(out) if out else LOGS / f"{file_stem(log_path)}.localized.mcap"
     progress = Progress("localize", quiet or as_json)
     run = run_localization(log, line_map, cfg, use, progress=progress)
     progress.close()
-    run.name = _stem(target)
-    write_results(target, run, {**run.run_info, "source": str(log_path),
-                                "sensors": ",".join(use)})
+    write_results(target, run, {"source": str(log_path), "sensors": ",".join(use)})
     est = run.estimates
     conv = est.converged.nonzero()[0]
     t_conv = (est.stamps_ns[conv[0]] - log.start_ns) / 1e9 if len(conv) else None
@@ -477,18 +463,15 @@ def import_carmen(file: str, out: str | None, map_path: str | None, quiet: bool)
     if map_path:
         from .io.rosmap import load_map
         log.line_map = load_map(map_path)
-    target = Path(out) if out else LOGS / f"{_stem(file)}.mcap"
+    target = Path(out) if out else LOGS / f"{file_stem(file)}.mcap"
     write_log(target, log)
     n = len(log.scans) if log.scans is not None else 0
     gt = "with" if log.ground_truth is not None else "without"
     _say(quiet, f"wrote {target} ({n} scans, {gt} reference poses)")
-    meta = log.metadata.get("fuzzyseg.import", {})
-    kind = meta.get("laser_record", "")
-    words = meta.get("clock_repairs", "none").split()  # "FLASER 4 ODOM 1777" or "none"
-    repairs = {words[i]: words[i + 1] for i in range(0, len(words) - 1, 2)}
-    if kind and repairs.get(kind, "0") != "0":
-        _say(quiet, f"  {repairs[kind]} {kind} records were stamped behind the one before "
-                    "them; kept in file order, 1 us apart")
+    repairs = log.metadata.get("fuzzyseg.import", {}).get("clock_repairs", "none")
+    if repairs != "none":
+        _say(quiet, f"  records stamped behind the one before them, kept in file order: "
+                    f"{repairs}")
 
 
 @cli.command()
@@ -496,7 +479,7 @@ def import_carmen(file: str, out: str | None, map_path: str | None, quiet: bool)
 @click.option("--set", "sets", multiple=True, metavar="SECTION.NAME=VALUE")
 def params(config_path: str | None, sets: tuple[str, ...]) -> None:
     """Print every parameter in force, as TOML (a starting point for --config)."""
-    cfg = _config(config_path, sets)
+    cfg = load_config(config_path, sets)
     for section, values in cfg.to_dict().items():
         click.echo(f"[{section}]")
         for k, v in values.items():

@@ -110,10 +110,8 @@ class LaserSegmentConfig:
     # most often on long ones; 1.5 mm brings the support to ~97 %. Real SICK data has a
     # range bias of its own: measure the calibration there and raise this if it falls short
     rho_floor: float = 0.0015  # m, std of a systematic range error no scatter shows (⊕ t1)
-    # eq. 7 for laser segments: at extraction a = 0 (t3 = 0); the local map uses these to
-    # inflate a laser segment as the robot moves on (same odometry as the sonar's k3, k4)
-    k3: float = 0.004  # -, core half-width of t3 per metre travelled by odometry
-    k4: float = 0.01  # -, support half-width of t3 per metre travelled by odometry
+    # eq. 7 for laser segments: at extraction a = 0, so t3 = 0; the local map grows a
+    # segment's t3 as the robot moves on (fusion.inflate_core_per_m, inflate_support_per_m)
 
 
 @dataclass
@@ -165,9 +163,9 @@ class FusionConfig:
     max_spacing: float = 0.5  # m, segments whose readings average further apart are not
     # fused in (a grazing laser view across a gap joins far points: its extent is not seen)
     # --- local map: dead-reckoning inflation t3 (eq. 7) per metre travelled since update
-    inflate_core_per_m: float = 0.02  # m/m, k3: core half-width growth (same as laser.k3:
-    # skid-steer odometry drifts ~2 % of the distance travelled)
-    inflate_support_per_m: float = 0.05  # m/m, k4: support half-width growth (= laser.k4)
+    inflate_core_per_m: float = 0.02  # m/m, k3: core half-width growth (skid-steer
+    # odometry drifts ~2 % of the distance travelled)
+    inflate_support_per_m: float = 0.05  # m/m, k4: support half-width growth
     # --- local map: what is dropped
     max_travel: float = 6.0  # m, drop a segment not updated for this much travel (stale)
     max_t_rho: float = 0.5  # m, drop a segment whose tρ support half-width exceeds this

@@ -275,12 +275,6 @@ def _dense_enough(segs: FuzzySegments, config: FusionConfig) -> np.ndarray:
     return segs.lengths <= config.max_spacing * np.maximum(segs.k - 1, 1)
 
 
-def _inverse_pose(pose: np.ndarray) -> np.ndarray:
-    x, y, yaw = (float(v) for v in pose)
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([-c * x - s * y, s * x - c * y, -yaw])
-
-
 # ---------------------------------------------------------------------------- local map
 
 class LocalMap:
@@ -342,7 +336,7 @@ class LocalMap:
 
         ``odom_pose`` (3,) is the robot's pose (x, y, yaw) in ``odom``. Clears the marks.
         """
-        out = transform_segments(self._segs.select(self._fresh), _inverse_pose(odom_pose))
+        out = transform_segments(self._segs.select(self._fresh), geometry.inverse(odom_pose))
         self._fresh = np.zeros(len(self._segs), dtype=bool)
         return out
 
@@ -361,8 +355,7 @@ def line_map_to_segments(m: LineMap) -> FuzzySegments:
         t_rho, t_theta = np.asarray(m.t_rho, float), np.asarray(m.t_theta, float)
         k = np.asarray(m.k, dtype=np.int64)
     else:
-        from .geometry import line_from_endpoints
-        rho, theta = line_from_endpoints(m.starts, m.ends)
+        rho, theta = geometry.line_from_endpoints(m.starts, m.ends)
         t_rho, t_theta = np.zeros((n, 4)), np.zeros((n, 4))
         k = np.ones(n, dtype=np.int64)
     source = np.where(m.materials == "wall", LASER, SONAR).astype(np.int8)
@@ -446,7 +439,6 @@ def build_global_map(log, poses, config: Config, sensors: tuple[str, ...] = ("la
     if poses is None or len(poses) < 2:
         raise FuzzysegError("map: the chosen pose track has fewer than two poses")
     cfg = config.fusion
-    n_total = 0
 
     def extracting(done: int, total: int) -> None:
         if progress is not None:

@@ -55,11 +55,6 @@ def shift(t: np.ndarray, centre: np.ndarray | float) -> np.ndarray:
     return np.asarray(t, dtype=float) + np.asarray(centre, dtype=float)[..., None]
 
 
-def scale(t: np.ndarray, factor: np.ndarray | float) -> np.ndarray:
-    """``t`` scaled about 0 by a non-negative ``factor`` (keeps the order a ≤ b ≤ c ≤ d)."""
-    return np.asarray(t, dtype=float) * np.asarray(factor, dtype=float)[..., None]
-
-
 def area(t: np.ndarray) -> np.ndarray:
     """``A(T) = ((d − a) + (c − b)) / 2``."""
     t = np.asarray(t, dtype=float)

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -16,8 +15,6 @@ import pytest
 from fuzzyseg_cli.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # the benchmarks package lives beside the library
-    sys.path.insert(0, str(ROOT))
 DATA = Path(os.environ.get("FUZZYSEG_DATASETS", ROOT.parent / "shared" / "datasets"))
 INTEL = DATA / "carmen" / "intel-corrected.log.gz"
 OLIN = {"mcap": DATA / "ros2" / "olin-mac-first-floor",
@@ -79,17 +76,16 @@ def test_olin_mcap_and_db3_give_the_same_result(olin_runs: dict) -> None:
 
 @needs_olin
 def test_olin_scan_points_fall_on_the_map_walls(olin_runs: dict) -> None:
-    from benchmarks.bench_realdata import point_segment_distances, scan_points_in_map
     from fuzzyseg_cli.io.log import read_log, read_results
+    from fuzzyseg_cli.report.metrics import scan_points
+    from fuzzyseg_cli.sim.route import distance_to_segments
 
     log = read_log(OLIN["mcap"])
     run = read_results(olin_runs["mcap"])
     est, s, m = run.estimates, log.scans, run.line_map
     first = int(np.argmax(est.converged))
-    dist = [point_segment_distances(
-        scan_points_in_map(s.ranges[i], s.angles, s.mount, est.poses[i], s.range_min,
-                           s.range_max), m.starts, m.ends)
-        for i in range(first, len(est), 10)]
+    dist = [distance_to_segments(scan_points(s, i, est.poses[i]), m.starts, m.ends)
+            for i in range(first, len(est), 10)]
     assert np.median(np.concatenate(dist)) < 0.15
 
 
@@ -111,7 +107,8 @@ def test_intel_import_counts(tmp_path: Path, capsys: pytest.CaptureFixture) -> N
     assert main(["import", "carmen", str(INTEL), "--out", str(target)]) == 0
     out = capsys.readouterr().out
     assert "910 scans, with reference poses" in out
-    assert "4 FLASER records were stamped behind the one before them" in out
+    assert "records stamped behind the one before them, kept in file order:" in out
+    assert "FLASER 4" in out
     log = read_log(target)
     assert log.scans.ranges.shape == (910, 180)
     assert len(log.ground_truth) == 910 and len(log.odom) == 910

@@ -97,7 +97,7 @@ class PossibilityGrid:
         rows, cols = self.shape
         if not (0 <= r < rows and 0 <= c < cols):
             return 0.0
-        return float(max(self.bias[r, c], self.height[r, c] * heading_membership(
+        return float(max(self.bias[r, c], self.height[r, c] * trap_mu(
             float(self.heading[r, c]), float(self.core[r, c]), float(self.support[r, c]), theta)))
 
 
@@ -110,24 +110,13 @@ def active_window(grid: PossibilityGrid, threshold: float, margin: int
     rows, cols = grid.shape
     if threshold <= 0.0 or float(grid.bias.max()) > threshold:
         return 0, rows, 0, cols
-    live_r = np.flatnonzero((grid.height > threshold).any(axis=1))
-    live_c = np.flatnonzero((grid.height > threshold).any(axis=0))
+    live = grid.height > threshold
+    live_r = np.flatnonzero(live.any(axis=1))
+    live_c = np.flatnonzero(live.any(axis=0))
     if len(live_r) == 0:
         return 0, rows, 0, cols
     return (max(0, int(live_r[0]) - margin), min(rows, int(live_r[-1]) + margin + 1),
             max(0, int(live_c[0]) - margin), min(cols, int(live_c[-1]) + margin + 1))
-
-
-def heading_membership(centre: float, core: float, support: float, theta: float) -> float:
-    """μ of heading ``theta`` in the symmetric circular trapezoid (centre, core, support) [rad]."""
-    if core >= FULL:
-        return 1.0
-    d = abs((theta - centre + math.pi) % (2 * math.pi) - math.pi)
-    if d <= core:
-        return 1.0
-    if d >= support:
-        return 0.0
-    return (support - d) / max(support - core, 1e-12)
 
 
 # ------------------------------------------------------------------ scalar kernels (numba)

@@ -34,6 +34,7 @@ import numpy as np
 from scipy import ndimage
 
 from ..config import GridConfig
+from ..geometry import wrap_angle
 from .belief import FULL, PossibilityGrid
 
 _BINS = 720  # heading bins of the box's interval (0.5°)
@@ -81,42 +82,47 @@ def heading_interval(centres: np.ndarray, half_widths: np.ndarray) -> tuple[floa
     return lo_a, lo_a + width
 
 
+def _mass_positions(grid: PossibilityGrid, rr: np.ndarray, cc: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Where the mass of cells (rr, cc) sits [m]: cell centres plus sub-cell offsets."""
+    xs, ys = grid.cell_centres()
+    cs = grid.cell_size
+    return xs[cc] + cs * grid.offset_x[rr, cc], ys[rr] + cs * grid.offset_y[rr, cc]
+
+
+def _centre(grid: PossibilityGrid, rr: np.ndarray, cc: np.ndarray, px: np.ndarray,
+            py: np.ndarray, theta_if_vague: float) -> tuple[float, float, float]:
+    """Centre of gravity (weights h) of cells (rr, cc) at mass positions (px, py), and the
+    circular mean of their heading centres leaving out vague cells (``theta_if_vague``
+    when all are vague) [m, m, rad]."""
+    w = grid.height[rr, cc].astype(float)
+    x, y = float((w * px).sum() / w.sum()), float((w * py).sum() / w.sum())
+    wt = w * (grid.core[rr, cc] < FULL)
+    if wt.sum() <= 0:
+        return x, y, theta_if_vague
+    th = grid.heading[rr, cc].astype(float)
+    return x, y, float(math.atan2((wt * np.sin(th)).sum(), (wt * np.cos(th)).sum()))
+
+
 def _tracked(grid: PossibilityGrid, top: np.ndarray, prior: np.ndarray, radius: float
              ) -> tuple[float, float, float] | None:
     """Centre of gravity ``(x, y, θ)`` of the top cells within ``radius`` [m] of ``prior``
     whose heading trapezoid holds the prior's heading, or None when there are none."""
-    cs = grid.cell_size
     rows, cols = grid.shape
-    r = int(math.ceil(radius / cs))
-    pc = int(math.floor((prior[0] - grid.origin[0]) / cs))
-    pr = int(math.floor((prior[1] - grid.origin[1]) / cs))
+    r = int(math.ceil(radius / grid.cell_size))
+    pr, pc = grid.cell_of(prior[0], prior[1])
     r0, r1, c0, c1 = max(0, pr - r), min(rows, pr + r + 1), max(0, pc - r), min(cols, pc + r + 1)
     if r0 >= r1 or c0 >= c1:
         return None
-    xs, ys = grid.cell_centres()
-    sub = top[r0:r1, c0:c1]
-    rr, cc = np.nonzero(sub)
-    if len(rr) == 0:
-        return None
+    rr, cc = np.nonzero(top[r0:r1, c0:c1])
     rr, cc = rr + r0, cc + c0
-    px = xs[cc] + cs * grid.offset_x[rr, cc]
-    py = ys[rr] + cs * grid.offset_y[rr, cc]
-    th = grid.heading[rr, cc].astype(float)
-    k = grid.core[rr, cc].astype(float)
-    s = grid.support[rr, cc].astype(float)
+    px, py = _mass_positions(grid, rr, cc)
+    off = np.abs(wrap_angle(grid.heading[rr, cc].astype(float) - prior[2]))
     near = (np.hypot(px - prior[0], py - prior[1]) <= radius) & (
-        (k >= FULL) | (np.abs(np.angle(np.exp(1j * (th - prior[2])))) <= s))
+        (grid.core[rr, cc] >= FULL) | (off <= grid.support[rr, cc]))
     if not near.any():
         return None
-    w = grid.height[rr, cc][near].astype(float)
-    x = float((w * px[near]).sum() / w.sum())
-    y = float((w * py[near]).sum() / w.sum())
-    vague = k[near] >= FULL
-    wt = w * ~vague
-    if wt.sum() <= 0:
-        return x, y, float(prior[2])
-    tn = th[near]
-    return x, y, float(math.atan2((wt * np.sin(tn)).sum(), (wt * np.cos(tn)).sum()))
+    return _centre(grid, rr[near], cc[near], px[near], py[near], float(prior[2]))
 
 
 def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None = None
@@ -138,18 +144,8 @@ def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None
                               structure=np.ones((3, 3), bool))
     r_max, c_max = np.unravel_index(int(np.argmax(h)), h.shape)
     rr, cc = np.nonzero(top & (labels == labels[r_max, c_max]))
-    w = h[rr, cc].astype(float)
-    px = xs[cc] + cs * grid.offset_x[rr, cc]
-    py = ys[rr] + cs * grid.offset_y[rr, cc]
-    x = float((w * px).sum() / w.sum())
-    y = float((w * py).sum() / w.sum())
-    th_c = grid.heading[rr, cc].astype(float)
-    vague = grid.core[rr, cc] >= FULL
-    if np.all(vague):
-        theta = 0.0
-    else:
-        wt = w * ~vague
-        theta = float(math.atan2((wt * np.sin(th_c)).sum(), (wt * np.cos(th_c)).sum()))
+    px, py = _mass_positions(grid, rr, cc)
+    x, y, theta = _centre(grid, rr, cc, px, py, 0.0)
     # a rival: the highest cell farther than rival_distance from the blob
     reach = int(math.ceil(config.rival_distance / cs))
     rows, cols = h.shape
@@ -157,7 +153,7 @@ def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None
     rest[max(0, rr.min() - reach):min(rows, rr.max() + reach + 1),
          max(0, cc.min() - reach):min(cols, cc.max() + reach + 1)] = 0.0
     rival = float(rest.max())
-    area = len(w) * cs * cs
+    area = len(rr) * cs * cs
     reliability = max(0.0, hmax - max(bmax, rival)) * min(1.0, config.peak_area_ref
                                                            / max(area, 1e-12))
     compact = (px.max() - px.min() + cs <= config.blob_size + 1e-9
@@ -182,8 +178,7 @@ def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None
         box_t = heading_interval(grid.heading[hr, hc].astype(float), half)
     if (prior is not None and config.track_radius > 0
             and (math.hypot(x - prior[0], y - prior[1]) > config.track_radius
-                 or abs(math.remainder(theta - prior[2], 2 * math.pi))
-                 > math.radians(config.track_angle_deg))):
+                 or abs(wrap_angle(theta - prior[2])) > math.radians(config.track_angle_deg))):
         tracked = _tracked(grid, top, np.asarray(prior, float), config.track_radius)
         if tracked is not None:
             x, y, theta = tracked

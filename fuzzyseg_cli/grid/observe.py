@@ -48,7 +48,7 @@ class BandIndex:
 
     ``cell`` int32 flat cell index (row·cols + col); ``side`` int8 +1 if the cell lies on the
     side the normal φ_j points to (then ψ_j = φ_j + π), −1 otherwise (ψ_j = φ_j).
-    Segment arrays: ``phi``, ``p`` (S,), ``start``, ``unit`` (S, 2), ``length`` (S,).
+    Segment arrays: ``phi`` (S,), ``start``, ``unit`` (S, 2), ``length`` (S,).
     """
 
     off: np.ndarray
@@ -56,17 +56,12 @@ class BandIndex:
     dist: np.ndarray
     side: np.ndarray
     phi: np.ndarray
-    p: np.ndarray
     start: np.ndarray
     unit: np.ndarray
     length: np.ndarray
     bbox: np.ndarray  # (S, 4) int: rows r0..r1-1 and cols c0..c1-1 holding the band's cells
     rho_extra: np.ndarray  # (S, 4) map t_rho (zeros for a plain map)
     theta_extra: np.ndarray  # (S, 2) map heading core/support half-widths [rad]
-
-    @property
-    def entries(self) -> int:
-        return len(self.cell)
 
 
 @dataclass
@@ -158,7 +153,7 @@ def _visibility(x0: float, y0: float, cs: float, rows: int, cols: int, starts: n
 
 
 def collinear_extents(line_map: LineMap, p: np.ndarray, phi: np.ndarray, gap: float,
-                      offset: float = 0.15, angle: float = math.radians(5.0)
+                      offset: float, angle: float
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per segment: ``start`` (S, 2), ``unit`` (S, 2), ``length`` (S,) of the extent the
     extent check allows, i.e. the segment grown over every collinear map segment (same line
@@ -278,7 +273,7 @@ def build_band_index(grid: PossibilityGrid, line_map: LineMap, config: GridConfi
             sl = slice(off[j], off[j + 1])
             bbox[j] = rr[sl].min(), rr[sl].max() + 1, cc[sl].min(), cc[sl].max() + 1
     return BandIndex(off, cells.astype(np.int32), dist.astype(np.float32),
-                     np.where(signed > 0, 1, -1).astype(np.int8), phi, p,
+                     np.where(signed > 0, 1, -1).astype(np.int8), phi,
                      start, unit, length, bbox, rho_extra,
                      theta_extra)
 

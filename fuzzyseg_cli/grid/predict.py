@@ -7,8 +7,9 @@ of its support (sampled finely enough that neighbouring samples land at most hal
 apart), each sample carrying ``h·μ_T(θ)``. Where several land in one cell the union rule
 applies (overlapping headings → envelope, else the higher). Each trapezoid is rotated by
 ``Δθ``. Then the blur ``B``: a flat square grey-scale dilation of the heights (carrying the
-heading of the maximum) of radius ``blur_min + blur_per_m·distance``, rounded to cells and
-at least one cell, and a widening of every heading trapezoid by
+heading of the maximum) of radius ``blur_min + blur_per_m·distance``, owed until it adds
+up to whole cells and then applied as that many cells, and a widening of every heading
+trapezoid by
 ``heading_*_per_rad·|Δθ| + heading_per_m_deg·distance + heading_blur_min_deg``.
 
 Cells whose height does not exceed their bias carry no information beyond the bias and

@@ -9,10 +9,11 @@ candidate parts that one trapezoid can hold:
 3. ``b·s`` with ``S`` — the heading was unknown (bias) and the observation matches.
 
 The higher of 1 and 2 becomes the new (height, trapezoid); part 3 widens it to the envelope
-when its heading set overlaps; what does not fit (and ``b·f``) goes into the bias, so
-nothing the exact product allows is ruled out. Then the grid is normalised so the
-highest cell is 1; the share the normalisation removed (``1 − max``, the conflict between
-the observation and the belief) is carried into the bias (times ``conflict_to_bias``).
+when its heading set overlaps and it reaches half that height; what does not fit (and
+``b·f``) goes into the bias, so nothing the exact product allows is ruled out. Then the
+grid is normalised so the highest cell is 1; the share the normalisation removed
+(``1 − max``, the conflict between the observation and the belief) is carried into the
+bias (times ``conflict_to_bias``).
 An observation that matches nothing therefore leaves the heights as they were and raises
 the bias: it never wipes the grid. ``bias_floor`` keeps every cell recoverable.
 """

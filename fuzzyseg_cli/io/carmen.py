@@ -258,10 +258,10 @@ def read_carmen(path: str | os.PathLike[str]) -> Log:
     if odom is None:
         stamps = [o[5] for o in p.odom] + [s.clock for s in scans]
         poses = [o[2] for o in p.odom] + [s.robot_pose for s in scans]
-        vel = [(o[3], o[4]) for o in p.odom] + [(np.nan, np.nan) for _ in scans]
-        has_vel = bool(p.odom) and not scans
+        # velocities only when the track is ODOM records alone (scan poses carry none)
+        vel = [(o[3], o[4]) for o in p.odom] if p.odom and not scans else None
         odom = _track(np.array(stamps), np.array(poses).reshape(-1, 3), "odom",
-                      np.array(vel).reshape(-1, 2) if has_vel else None)
+                      None if vel is None else np.array(vel).reshape(-1, 2))
     if ground_truth is None and p.truepos:
         ground_truth = _track(np.array([t for t, _ in p.truepos]),
                               np.array([q for _, q in p.truepos]), "map")
@@ -285,8 +285,8 @@ def _recover_corrected(p: _Parsed, kind: str, scans: list[_Scan], mount: np.ndar
     odom_poses = np.array([o[2] for o in p.odom])
     odom_stamps = np.array([o[1] for o in p.odom])
     # scan poses of the robot (base_link) in the corrected frame
-    ref = compose(np.array([s.laser_pose for s in scans]), inverse(mount))
     laser_ref = np.array([s.laser_pose for s in scans])
+    ref = compose(laser_ref, inverse(mount))
     firsts = np.searchsorted(after, np.arange(n), side="left")  # first ODOM after each scan
     anchored = np.zeros(n, dtype=bool)
     for k in range(n):

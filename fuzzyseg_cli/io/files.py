@@ -17,3 +17,12 @@ def read_text(path: str | os.PathLike[str], what: str) -> str:
         raise FuzzysegError(f"{path}: no such file (the {what})") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise FuzzysegError(f"{path}: cannot read {what} ({exc})") from None
+
+
+def file_stem(path: str | os.PathLike[str]) -> str:
+    """File name without ``.mcap``, ``.localized``, ``.log.gz`` endings; a bag folder's name."""
+    name = Path(path).name
+    for suffix in (".gz", ".log", ".mcap", ".localized", ".segments", ".db3"):
+        if name.endswith(suffix):
+            name = name[: -len(suffix)]
+    return name or "log"

@@ -46,6 +46,7 @@ from ..records import (
 )
 from ..segments.fit import LASER, SONAR, FuzzySegments
 from .atomic import atomic_path
+from .files import file_stem
 from .linemap import LineMap, line_map_from_json
 from .messages import (
     FUZZY_SEGMENT,
@@ -1275,8 +1276,7 @@ def read_results(path: str | Path) -> LocalizationRun:
                     np.asarray(conv, dtype=bool)[order], boxes_arr[:, 0:2].copy(),
                     boxes_arr[:, 2:4].copy(), boxes_arr[:, 4:6].copy())
     beliefs.sort(key=lambda b: b.stamp_ns)
-    name = path.name[:-len(".mcap")] if path.name.endswith(".mcap") else path.stem
-    name = name[:-len(".localized")] if name.endswith(".localized") else name
+    name = file_stem(path)
     ground_truth = gt.track("map", "base_link") if gt is not None and gt.stamps else None
     return LocalizationRun(name, est, ground_truth, line_map, beliefs, dict(run_info))
 

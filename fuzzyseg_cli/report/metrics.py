@@ -30,10 +30,10 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FuzzysegError
-from ..geometry import interpolate_track
+from ..geometry import compose, interpolate_track, relative, transform_points, wrap_angle
 from ..io.atomic import atomic_path
 from ..io.files import read_text
-from ..records import LocalizationRun, PoseTrack
+from ..records import LaserScans, LocalizationRun, PoseTrack
 
 TWO_PI = 2.0 * math.pi
 RUN_KEYS = ("name", "converged", "convergence_time_s", "position_error_m", "heading_error_deg",
@@ -43,30 +43,16 @@ STAT_KEYS = ("max", "mean", "rmse", "p95")
 RPE_DELTA_S = 1.0  # s, the pair spacing of the run record's RPE
 
 
-def wrap(a: np.ndarray | float) -> np.ndarray:
-    """Angles [rad] wrapped to ``[-π, π)``."""
-    return np.mod(np.asarray(a, dtype=float) + math.pi, TWO_PI) - math.pi
-
-
-def _compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """SE(2) ``a ⊕ b`` for (..., 3) poses."""
-    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
-    return np.stack([a[..., 0] + c * b[..., 0] - s * b[..., 1],
-                     a[..., 1] + s * b[..., 0] + c * b[..., 1],
-                     wrap(a[..., 2] + b[..., 2])], axis=-1)
-
-
-def _inverse(a: np.ndarray) -> np.ndarray:
-    """SE(2) ``⊖a`` for (..., 3) poses."""
-    c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
-    return np.stack([-c * a[..., 0] - s * a[..., 1],
-                     s * a[..., 0] - c * a[..., 1],
-                     wrap(-a[..., 2])], axis=-1)
-
-
-def _relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``⊖a ⊕ b``: pose ``b`` seen from pose ``a``."""
-    return _compose(_inverse(a), b)
+def scan_points(scans: LaserScans, i: int, pose: np.ndarray) -> np.ndarray:
+    """The valid returns of scan ``i`` (finite, within [range_min, range_max)) as points
+    (K, 2) in ``map``, through ``pose`` (base_link in map) ⊕ the laser mount: with a pose
+    estimate and a map, how far they fall from its walls measures a run without reference."""
+    r = np.asarray(scans.ranges[i], dtype=float)
+    ok = np.isfinite(r) & (r >= scans.range_min) & (r < scans.range_max)
+    a = scans.angles[ok]
+    local = np.stack([r[ok] * np.cos(a), r[ok] * np.sin(a)], axis=-1)
+    return transform_points(compose(np.asarray(pose, float), np.asarray(scans.mount, float)),
+                            local)
 
 
 def interpolate_poses(track: PoseTrack, stamps_ns: np.ndarray) -> np.ndarray:
@@ -193,13 +179,13 @@ def rpe(est: np.ndarray, ref: np.ndarray, stamps_ns: np.ndarray, delta_s: float 
     i, j = i[keep], j[keep]
     keep = (t[j] - t[i]) <= 1.5 * delta_ns
     i, j = i[keep], j[keep]
-    err = _relative(_relative(r[i], r[j]), _relative(e[i], e[j]))
+    err = relative(relative(r[i], r[j]), relative(e[i], e[j]))
     ok = np.isfinite(err).all(axis=1)
     err = err[ok]
     if len(err) == 0:
         return empty
     tr = np.hypot(err[:, 0], err[:, 1])
-    rot = np.degrees(np.abs(wrap(err[:, 2])))
+    rot = np.degrees(np.abs(wrap_angle(err[:, 2])))
     return {"trans_rmse_m": float(np.sqrt(np.mean(tr * tr))),
             "rot_rmse_deg": float(np.sqrt(np.mean(rot * rot))),
             "trans_mean_m": float(tr.mean()), "rot_mean_deg": float(rot.mean()),
@@ -262,7 +248,7 @@ def run_errors(run: LocalizationRun) -> dict[str, np.ndarray | int | float | Non
         truth = np.full((n, 3), np.nan)
     has_truth = np.isfinite(truth).all(axis=1)
     pos = np.hypot(poses[:, 0] - truth[:, 0], poses[:, 1] - truth[:, 1])
-    head = np.degrees(np.abs(wrap(poses[:, 2] - truth[:, 2])))
+    head = np.degrees(np.abs(wrap_angle(poses[:, 2] - truth[:, 2])))
     contained = box_contains(est.box_x, est.box_y, est.box_theta, truth)
     conv = np.flatnonzero(np.asarray(est.converged, dtype=bool))
     first = int(conv[0]) if len(conv) else None
@@ -335,7 +321,7 @@ def track_metrics(name: str, track: PoseTrack, truth: PoseTrack) -> dict:
     ref = interpolate_poses(truth, stamps)
     ok = np.isfinite(ref).all(axis=1) & np.isfinite(poses).all(axis=1)
     pos = np.hypot(poses[:, 0] - ref[:, 0], poses[:, 1] - ref[:, 1])
-    head = np.degrees(np.abs(wrap(poses[:, 2] - ref[:, 2])))
+    head = np.degrees(np.abs(wrap_angle(poses[:, 2] - ref[:, 2])))
     r = rpe(poses, ref, stamps, RPE_DELTA_S)
     return {
         "name": name, "converged": None, "convergence_time_s": None,

@@ -21,7 +21,6 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .. import fuzzy
 from ..config import LaserSegmentConfig
 from .fit import LASER, FuzzySegments, build_segments, fit_group, t1_trapezoids
 
@@ -149,7 +148,7 @@ def extract_laser_segments(ranges: np.ndarray, angles: np.ndarray, mount: np.nda
         return FuzzySegments.empty()
     out = out[:count]
     k = out[:, 7].astype(np.int64)
+    # tρ = t1 ⊕ t3 with t3 = 0 at extraction (eq. 7: no travel yet; the local map grows it)
     t1 = t1_trapezoids(out[:, 2], k, config.rho_floor)
-    t3 = fuzzy.centred(config.k3 * 0.0, config.k4 * 0.0)  # a = 0 at extraction (eq. 7)
-    return build_segments(out[:, 0], out[:, 1], fuzzy.tsum(t1, t3), out[:, 3:5], out[:, 5:7],
-                          k, LASER, stamp_ns)
+    return build_segments(out[:, 0], out[:, 1], t1, out[:, 3:5], out[:, 5:7], k, LASER,
+                          stamp_ns)

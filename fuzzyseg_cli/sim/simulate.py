@@ -19,16 +19,13 @@ import numpy as np
 
 from ..config import SimConfig
 from ..errors import FuzzysegError
+from ..geometry import wrap_angle
 from ..io.linemap import LineMap
 from ..records import LaserScans, Log, PoseTrack, SonarReadings
 from . import robot, sensors
 from . import route as route_mod
 
 EPOCH_NS = 1_700_000_000_000_000_000  # ns, stamp of the first reading of every simulated log
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def _check(config: SimConfig) -> None:
@@ -128,9 +125,9 @@ def simulate(world: LineMap, config: SimConfig, route: np.ndarray | None = None,
     pub = np.arange(0, n + 1, every)
     stamps = EPOCH_NS + pub.astype(np.int64) * step_ns
     vel_idx = np.clip(pub - 1, 0, n - 1)  # the velocity of the step that ended at the stamp
-    odom = PoseTrack(stamps, np.column_stack([odo[pub, :2], _wrap(odo[pub, 2])]), "odom",
+    odom = PoseTrack(stamps, np.column_stack([odo[pub, :2], wrap_angle(odo[pub, 2])]), "odom",
                      "base_link", np.column_stack([v_odo[vel_idx], w_odo[vel_idx]]))
-    gt = PoseTrack(stamps.copy(), np.column_stack([truth[pub, :2], _wrap(truth[pub, 2])]),
+    gt = PoseTrack(stamps.copy(), np.column_stack([truth[pub, :2], wrap_angle(truth[pub, 2])]),
                    "map", "base_link", np.column_stack([twist[vel_idx, 0], twist[vel_idx, 2]]))
 
     # --- laser, in batches of scans

@@ -229,7 +229,9 @@ def test_collinear_extents_join_pieces_of_one_wall_far_from_the_origin() -> None
                 np.array([[18.38, -14.18], [18.47, -13.03]]), np.array(["wall"] * 2))
     p, phi = line_from_endpoints(m.starts, m.ends)
     _, _, tight = collinear_extents(m, p, phi, 1.2, 0.03, math.radians(1.0))
-    _, _, loose = collinear_extents(m, p, phi, 1.2)
+    cfg = GridConfig()
+    _, _, loose = collinear_extents(m, p, phi, cfg.collinear_gap, cfg.collinear_offset,
+                                    math.radians(cfg.collinear_angle_deg))
     assert tight == pytest.approx(np.linalg.norm(m.ends - m.starts, axis=1))
     assert loose[0] == pytest.approx(17.33 - 13.03, abs=0.05)
 

@@ -11,6 +11,7 @@ import pytest
 from matplotlib import image as mpimg
 
 from fuzzyseg_cli.errors import FuzzysegError
+from fuzzyseg_cli.geometry import wrap_angle as wrap
 from fuzzyseg_cli.io.linemap import LineMap
 from fuzzyseg_cli.records import Estimates, LocalizationRun, PoseTrack
 from fuzzyseg_cli.report.metrics import RUN_KEYS, STAT_KEYS, read_tum, write_tum
@@ -62,10 +63,6 @@ def synthetic_run(name: str = "office-seed0", seed: int = 0, duration_s: float =
     gt = PoseTrack(T0 + np.round(tt * S).astype(np.int64), gt_poses, frame_id="map")
     info = {"cycles": str(n), "cpu_s": "1.5", "wall_s": "1.9"}
     return LocalizationRun(name, estimates, gt if truth else None, office_map(), run_info=info)
-
-
-def wrap(a):
-    return np.mod(np.asarray(a) + math.pi, 2 * math.pi) - math.pi
 
 
 def distinct_colours(path: Path) -> int:
@@ -127,7 +124,7 @@ def test_make_report_writes_contract_metrics_markdown_and_images(tmp_path):
     good, never = on_disk["runs"]
     assert good["converged"] and good["convergence_time_s"] == pytest.approx(5.0)
     assert 0.02 < good["position_error_m"]["rmse"] < 0.12
-    assert 0.0 < good["box_containment"] <= 1.0
+    assert 0.5 < good["box_containment"] < 1.0  # the fixture's box misses now and then
     assert good["cycles"] == 601 and good["realtime_factor"] == pytest.approx(40.0)
     assert never["converged"] is False and never["position_error_m"]["max"] is None
     amcl = on_disk["compare"][0]
