@@ -140,6 +140,9 @@ def _read_image(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
     return colour.mean(axis=2), alpha
 
 
+MAP_MODES = ("trinary", "scale", "raw")  # map_server's image interpretations
+
+
 def occupancy_from_image(values: np.ndarray, *, mode: str = "trinary", negate: bool = False,
                          occupied_thresh: float = 0.65, free_thresh: float = 0.196,
                          alpha: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -156,7 +159,7 @@ def occupancy_from_image(values: np.ndarray, *, mode: str = "trinary", negate: b
         if alpha is not None:
             known &= alpha >= 1.0
     else:
-        raise FuzzysegError(f"unsupported map mode {mode!r} (trinary, scale or raw)")
+        raise FuzzysegError(f"unsupported map mode {mode!r} ({', '.join(MAP_MODES)})")
     return known & (p > occupied_thresh), known & (p < free_thresh)
 
 
@@ -247,23 +250,20 @@ def boundary_chains(occupied: np.ndarray, free: np.ndarray) -> list[tuple[np.nda
 
 
 # ----------------------------------------------------------------------------- fitting
-def _fit_group(pts: np.ndarray, delta_max: float) -> tuple[np.ndarray, np.ndarray, float]:
-    """Fit a line to a group of points (k, 2) [m]; refit once on its inliers.
-
-    Returns the segment (start, end: the first and last inlier projected on the line) and
-    the share of points within ``delta_max`` of the first fit.
-    """
+def _fit_group(pts: np.ndarray, delta_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """Fit a line to a group of points (k, 2) [m]; refit once on its inliers (points within
+    ``delta_max`` of the first fit). Returns the segment (start, end): the first and last
+    inlier projected on the line."""
     rho, theta, _ = fit_line(pts)
     n = np.array([math.cos(theta), math.sin(theta)])
     d = pts @ n - rho
     inl = np.abs(d) <= delta_max
-    share = float(inl.mean())
     if 2 <= inl.sum() < len(pts):
         rho, theta, _ = fit_line(pts[inl])
         n = np.array([math.cos(theta), math.sin(theta)])
     ends = pts[np.nonzero(inl)[0][[0, -1]]] if inl.sum() >= 2 else pts[[0, -1]]
     d = ends @ n - rho
-    return ends[0] - d[0] * n, ends[1] - d[1] * n, share
+    return ends[0] - d[0] * n, ends[1] - d[1] * n
 
 
 def _fits(a: np.ndarray, b: np.ndarray, delta_max: float) -> bool:
@@ -300,7 +300,7 @@ def polyline_segments(points: np.ndarray, delta_max: float, n_min: int, closed: 
     parts = [pts[g[0]:g[1] + 1] for g in merged]
     if closed and len(parts) > 1 and _fits(parts[-1], parts[0], delta_max):
         parts = [np.vstack([parts[-1], parts[0]]), *parts[1:-1]]
-    return [_fit_group(p, delta_max)[:2] for p in parts]
+    return [_fit_group(p, delta_max) for p in parts]
 
 
 def _drop_thin_wall_twins(starts: np.ndarray, ends: np.ndarray, gap: float) -> np.ndarray:
@@ -383,6 +383,8 @@ def load_ros_map(yaml_path: str | os.PathLike[str], *, delta_max: float = 0.05, 
             or not all(isinstance(v, float) for v in origin)):
         raise FuzzysegError(f"{path}: 'origin' must be [x, y, yaw]")
     mode = str(meta.get("mode", "trinary"))
+    if mode not in MAP_MODES:
+        raise FuzzysegError(f"{path}: unsupported map mode {mode!r} ({', '.join(MAP_MODES)})")
     try:
         negate = bool(int(float(meta.get("negate", 0))))  # type: ignore[arg-type]
         occ_t = float(meta.get("occupied_thresh", 0.65))  # type: ignore[arg-type]

@@ -185,9 +185,16 @@ def test_load_map_dispatches_on_suffix(tmp_path):
         load_map(tmp_path / "m.txt")
 
 
-@pytest.mark.parametrize("case", ["no_image", "bad_yaml", "jpg", "truncated", "no_yaml",
-                                  "bad_mode", "bad_origin"])
-def test_malformed_inputs_raise_one_line_errors(tmp_path, case):
+@pytest.mark.parametrize("case, words", [
+    ("no_image", "room.pgm: map image not found"),
+    ("bad_yaml", "room.yaml: unreadable YAML at line 1"),
+    ("jpg", "unsupported image format '.jpg'"),
+    ("truncated", "PGM image is truncated"),
+    ("no_yaml", "missing.yaml: no such file"),
+    ("bad_mode", "room.yaml: unsupported map mode 'colourful'"),
+    ("bad_origin", "'origin' must be"),
+])
+def test_malformed_inputs_raise_one_line_errors(tmp_path, case, words):
     yaml = write_map(tmp_path, room_image())
     text = yaml.read_text()
     if case == "no_image":
@@ -209,6 +216,7 @@ def test_malformed_inputs_raise_one_line_errors(tmp_path, case):
     with pytest.raises(FuzzysegError) as err:
         load_ros_map(yaml)
     assert "\n" not in str(err.value)
+    assert words in str(err.value)
 
 
 @pytest.mark.realdata
