@@ -33,8 +33,8 @@ import numpy as np
 
 from fuzzyseg_cli import geometry
 from fuzzyseg_cli.config import Config, SimConfig
+from fuzzyseg_cli.records import FuzzySegments
 from fuzzyseg_cli.segments import interpolate_odometry, segments_from_log
-from fuzzyseg_cli.segments.fit import FuzzySegments
 from fuzzyseg_cli.segments.laser import extract_laser_segments
 from fuzzyseg_cli.sim.sensors import cast_rays
 from fuzzyseg_cli.sim.simulate import simulate

@@ -12,8 +12,9 @@ orientation ``φ`` is the k-weighted circular mean, and the common line directio
 the mean orientation, at the overlap), so that a small angle difference far from the
 origin does not show up as a large ρ difference.
 
-Source of a fused segment: ``LASER`` if either part is laser-backed, else ``SONAR``; so
-``SONAR`` means "only sonar supports it" (the global map calls it ``glass``).
+Source of a fused segment: ``Sensor.LASER`` if either part is laser-backed, else
+``Sensor.SONAR``; so ``Sensor.SONAR`` means "only sonar supports it" (the global map calls it
+``glass``).
 """
 
 from __future__ import annotations
@@ -27,8 +28,9 @@ import numpy as np
 from . import fuzzy, geometry
 from .config import Config, FusionConfig
 from .errors import FuzzysegError
-from .io.linemap import LineMap
-from .segments.fit import LASER, SONAR, FuzzySegments, transform_segments
+from .linemap import LineMap
+from .records import FuzzySegments, Sensor
+from .segments.fit import transform_segments
 
 __all__ = ["collinear_pairs", "fuse_pair", "fuse_all", "LocalMap", "build_global_map",
            "line_map_to_segments", "segments_to_line_map", "theta_from_rho"]
@@ -71,7 +73,7 @@ def _pair_geometry(segs: FuzzySegments, I: np.ndarray, J: np.ndarray,
     k1, k2 = segs.k[I].astype(float), segs.k[J].astype(float)
     w1 = k1 / np.maximum(k1 + k2, 1e-12)
     if laser_dominates:  # laser part with a sonar-only part: the laser part's line alone
-        li, lj = segs.source[I] == LASER, segs.source[J] == LASER
+        li, lj = segs.source[I] == Sensor.LASER, segs.source[J] == Sensor.LASER
         w1 = np.where(li & ~lj, 1.0, np.where(lj & ~li, 0.0, w1))
     phi = th1 + (1.0 - w1) * d
     n = np.stack([np.cos(phi), np.sin(phi)], axis=-1)
@@ -173,7 +175,7 @@ def _fuse_pairs(segs: FuzzySegments, I: np.ndarray, J: np.ndarray, config: Fusio
     s = (pts * u[:, None, :]).sum(2)
     if config.laser_dominates:
         # a laser-backed part with a sonar-only one: the ends come from the laser part
-        li, lj = segs.source[I] == LASER, segs.source[J] == LASER
+        li, lj = segs.source[I] == Sensor.LASER, segs.source[J] == Sensor.LASER
         use = np.stack([~lj | li, ~lj | li, ~li | lj, ~li | lj], axis=1)
         lo = np.where(use, s, np.inf).min(1)
         hi = np.where(use, s, -np.inf).max(1)
@@ -193,7 +195,8 @@ def _fuse_pairs(segs: FuzzySegments, I: np.ndarray, J: np.ndarray, config: Fusio
              + fuzzy.centred(widen, widen))
     length = hi - lo
     t_theta = theta_from_rho(t_rho, length)
-    source = np.where((segs.source[I] == LASER) | (segs.source[J] == LASER), LASER, SONAR)
+    laser_backed = (segs.source[I] == Sensor.LASER) | (segs.source[J] == Sensor.LASER)
+    source = np.where(laser_backed, Sensor.LASER, Sensor.SONAR)
     return FuzzySegments(rho, theta, t_rho, t_theta, start, end,
                          np.minimum(k1 + k2, k_cap).astype(segs.k.dtype),
                          source.astype(segs.source.dtype),
@@ -358,14 +361,14 @@ def line_map_to_segments(m: LineMap) -> FuzzySegments:
         rho, theta = geometry.line_from_endpoints(m.starts, m.ends)
         t_rho, t_theta = np.zeros((n, 4)), np.zeros((n, 4))
         k = np.ones(n, dtype=np.int64)
-    source = np.where(m.materials == "wall", LASER, SONAR).astype(np.int8)
+    source = np.where(m.materials == "wall", Sensor.LASER, Sensor.SONAR).astype(np.int8)
     return FuzzySegments(rho, theta, t_rho, t_theta, m.starts.copy(), m.ends.copy(), k, source,
                          np.zeros(n, dtype=np.int64))
 
 
 def segments_to_line_map(segs: FuzzySegments, frame_id: str = "map") -> LineMap:
     """Fuzzy segments as a fuzzy :class:`LineMap`: ``wall`` if laser-backed, else ``glass``."""
-    mats = np.where(segs.source == LASER, "wall", "glass")
+    mats = np.where(segs.source == Sensor.LASER, "wall", "glass")
     return LineMap(segs.start.copy(), segs.end.copy(), mats, frame_id, segs.rho.copy(),
                    segs.theta.copy(), segs.t_rho.copy(), segs.t_theta.copy(),
                    segs.k.astype(np.int64))
@@ -473,8 +476,9 @@ def build_global_map(log, poses, config: Config, sensors: tuple[str, ...] = ("la
             placed.t_rho = placed.t_rho + place_t
             placed.t_theta = theta_from_rho(placed.t_rho, placed.lengths)
             m, obs = fuse_in(m, obs, placed)
-            if cfg.global_sonar_layer and np.any(placed.source != LASER):
-                glass, glass_obs = fuse_in(glass, glass_obs, placed.select(placed.source != LASER))
+            if cfg.global_sonar_layer and np.any(placed.source != Sensor.LASER):
+                glass, glass_obs = fuse_in(glass, glass_obs,
+                                           placed.select(placed.source != Sensor.LASER))
         if progress is not None:
             progress(n_total + i + 1, 2 * n_total)
 
@@ -484,7 +488,7 @@ def build_global_map(log, poses, config: Config, sensors: tuple[str, ...] = ("la
 
     m = m.select(supported(m, obs))
     if cfg.global_sonar_layer:
-        walls = m.select(m.source == LASER)
+        walls = m.select(m.source == Sensor.LASER)
         glass = _clip_by_laser(glass.select(supported(glass, glass_obs)), walls, cfg)
         m = FuzzySegments.concat([walls, glass])
     if len(m) == 0:

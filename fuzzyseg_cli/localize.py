@@ -32,10 +32,10 @@ from .grid.estimate import estimate
 from .grid.observe import Observer
 from .grid.predict import predict
 from .grid.update import moved_enough, update
-from .io.linemap import LineMap
-from .records import BeliefSnapshot, Estimates, LocalizationRun, Log
+from .linemap import LineMap
+from .records import BeliefSnapshot, Estimates, FuzzySegments, LocalizationRun, Log, Sensor
 from .segments import SonarFeed, check_sensors, interpolate_odometry, scan_segments
-from .segments.fit import SONAR, FuzzySegments, transform_segments
+from .segments.fit import transform_segments
 
 
 def clip_to_range(segs: FuzzySegments, radius: float) -> FuzzySegments:
@@ -157,7 +157,7 @@ def localize(log: Log, line_map: LineMap, config: Config,
                 grid = predict(grid, pending, gcfg, window)
             obs = local_map.observations(pose_o)
             # short sonar segments are mostly echoes off corners and door edges
-            obs = obs.select((obs.source != SONAR) | (obs.lengths >= gcfg.sonar_min_length))
+            obs = obs.select((obs.source != Sensor.SONAR) | (obs.lengths >= gcfg.sonar_min_length))
             obs = clip_to_range(obs, gcfg.observation_range)
             if gcfg.strongest_first:
                 obs = obs.select(np.argsort(-obs.k, kind="stable"))

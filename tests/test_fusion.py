@@ -16,13 +16,14 @@ from fuzzyseg_cli.fusion import (
     segments_to_line_map,
 )
 from fuzzyseg_cli.geometry import point_line_distance
-from fuzzyseg_cli.segments.fit import LASER, SONAR, FuzzySegments, fuzzy_segment_from_points
+from fuzzyseg_cli.records import FuzzySegments, Sensor
+from fuzzyseg_cli.segments.fit import fuzzy_segment_from_points
 
 CFG = FusionConfig()
 T3 = fuzzy.centred(0.01, 0.025)  # dead reckoning of ~0.5 m travel (eq. 7), as in the local map
 
 
-def wall_segment(p, q, noise=0.01, n=60, rng=None, source=LASER, stamp=0, t_extra=T3):
+def wall_segment(p, q, noise=0.01, n=60, rng=None, source=Sensor.LASER, stamp=0, t_extra=T3):
     """A fuzzy segment fitted to ``n`` noisy points between ``p`` and ``q``."""
     rng = rng or np.random.default_rng(0)
     p, q = np.asarray(p, float), np.asarray(q, float)
@@ -103,13 +104,13 @@ def test_fusing_disagreeing_segments_does_not_shrink_t_rho():
 
 
 def test_source_is_laser_if_either_is_and_oldest_stamp_is_kept():
-    a = wall_segment((0.0, 1.0), (2.0, 1.0), source=SONAR, stamp=50)
-    b = wall_segment((1.5, 1.0), (3.0, 1.0), source=LASER, stamp=20)
-    c = wall_segment((2.5, 1.0), (4.0, 1.0), source=SONAR, stamp=70)
+    a = wall_segment((0.0, 1.0), (2.0, 1.0), source=Sensor.SONAR, stamp=50)
+    b = wall_segment((1.5, 1.0), (3.0, 1.0), source=Sensor.LASER, stamp=20)
+    c = wall_segment((2.5, 1.0), (4.0, 1.0), source=Sensor.SONAR, stamp=70)
     f = fuse_pair(cat(a, b), 0, 1, CFG)
-    assert f.source[0] == LASER and f.oldest_ns[0] == 20
+    assert f.source[0] == Sensor.LASER and f.oldest_ns[0] == 20
     g = fuse_pair(cat(a, c), 0, 1, CFG)
-    assert g.source[0] == SONAR and g.oldest_ns[0] == 50
+    assert g.source[0] == Sensor.SONAR and g.oldest_ns[0] == 50
 
 
 def test_fuse_all_terminates_and_leaves_no_collinear_pair():
@@ -179,22 +180,22 @@ def test_inflation_grows_with_travel_and_stale_segments_drop():
 
 def test_line_map_round_trip_keeps_fuzzy_fields_and_materials():
     segs = cat(wall_segment((0.0, 1.0), (2.0, 1.0)),
-               wall_segment((3.0, -1.0), (3.0, 1.0), source=SONAR))
+               wall_segment((3.0, -1.0), (3.0, 1.0), source=Sensor.SONAR))
     m = segments_to_line_map(segs)
     assert m.is_fuzzy and list(m.materials) == ["wall", "glass"]
     back = line_map_to_segments(m)
     assert np.allclose(back.rho, segs.rho) and np.allclose(back.t_rho, segs.t_rho)
-    assert list(back.source) == [LASER, SONAR]
+    assert list(back.source) == [Sensor.LASER, Sensor.SONAR]
 
 
 def test_sonar_confirms_a_laser_segment_without_moving_blurring_or_extending_it():
     laser = wall_segment((0.0, 1.0), (2.0, 1.0), noise=0.0)
-    sonar = wall_segment((1.0, 1.05), (3.0, 1.05), noise=0.0, source=SONAR,
+    sonar = wall_segment((1.0, 1.05), (3.0, 1.05), noise=0.0, source=Sensor.SONAR,
                          t_extra=fuzzy.centred(0.1, 0.25))
     segs = cat(laser, sonar)
     assert collinear_pairs(segs, CFG).tolist() == [[0, 1]]
     f = fuse_pair(segs, 0, 1, CFG)
-    assert f.source[0] == LASER and f.k[0] == min(laser.k[0] + sonar.k[0], CFG.k_cap)
+    assert f.source[0] == Sensor.LASER and f.k[0] == min(laser.k[0] + sonar.k[0], CFG.k_cap)
     assert f.rho[0] == pytest.approx(laser.rho[0], abs=1e-9)
     assert np.allclose(f.t_rho[0], laser.t_rho[0])
     assert sorted([f.start[0, 0], f.end[0, 0]]) == pytest.approx([0.0, 2.0], abs=1e-6)
@@ -246,12 +247,12 @@ def test_global_map_keeps_a_window_pane_that_continues_a_laser_wall():
 
     rng = np.random.default_rng(3)
     laser = wall_segment((0.0, 0.0), (3.0, 0.0), rng=rng)
-    sonar = wall_segment((1.0, 0.0), (5.0, 0.0), noise=0.03, n=40, rng=rng, source=SONAR)
+    sonar = wall_segment((1.0, 0.0), (5.0, 0.0), noise=0.03, n=40, rng=rng, source=Sensor.SONAR)
     # the joint fusion (laser dominates) drops the pane: one laser segment ending at x = 3
     joint = fuse_all(cat(laser, sonar), CFG)
     assert len(joint) == 1 and max(joint.start[0, 0], joint.end[0, 0]) < 3.1
     glass = _clip_by_laser(sonar, laser, CFG)
-    assert len(glass) == 1 and np.all(glass.source == SONAR)
+    assert len(glass) == 1 and np.all(glass.source == Sensor.SONAR)
     xs = sorted([glass.start[0, 0], glass.end[0, 0]])
     assert xs == pytest.approx([3.0 + CFG.global_sonar_margin, 5.0], abs=0.05)
     assert 0 < glass.k[0] < sonar.k[0]

@@ -26,7 +26,7 @@ import numpy as np
 
 from ..config import GridConfig
 from ..errors import FuzzysegError
-from ..io.linemap import LineMap
+from ..linemap import LineMap
 
 FULL = math.pi  # half-width that means "every heading"
 

@@ -34,8 +34,8 @@ from scipy import ndimage
 
 from ..config import GridConfig
 from ..geometry import line_from_endpoints
-from ..io.linemap import LineMap
-from ..segments.fit import SONAR, FuzzySegments
+from ..linemap import LineMap
+from ..records import FuzzySegments, Sensor
 from .belief import PossibilityGrid, trap_union, wrap
 
 LASER_TARGETS = ("wall",)
@@ -400,7 +400,7 @@ class Observer:
         else:
             off_x = off_y = self._zero_offsets
         cfg = self.config
-        band = self.band("sonar" if int(segs.source[i]) == SONAR else "laser")
+        band = self.band("sonar" if int(segs.source[i]) == Sensor.SONAR else "laser")
         t = np.asarray(segs.t_rho[i], float)
         v1 = max(0.5 * (t[2] - t[1]), cfg.rho_core_min)
         v0 = max(0.5 * (t[3] - t[0]), cfg.rho_support_min, v1)
@@ -408,7 +408,7 @@ class Observer:
         tt = np.asarray(segs.t_theta[i], float)
         k_th = 0.5 * (tt[2] - tt[1]) + math.radians(cfg.heading_core_map_deg)
         s_th = max(0.5 * (tt[3] - tt[0]) + math.radians(cfg.heading_support_map_deg), k_th)
-        if int(segs.source[i]) == SONAR:  # a sonar line's orientation is its weakest part
+        if int(segs.source[i]) == Sensor.SONAR:  # a sonar line's orientation is its weakest part
             k_th += math.radians(cfg.sonar_heading_extra_deg)
             s_th += math.radians(cfg.sonar_heading_extra_deg)
         ends_b = np.stack([segs.start[i], segs.end[i]]).astype(float)

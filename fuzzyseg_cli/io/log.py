@@ -35,19 +35,21 @@ from mcap.writer import CompressionType, Writer
 
 from .. import __version__
 from ..errors import FuzzysegError
+from ..linemap import LineMap
 from ..records import (
     BeliefSnapshot,
     Estimates,
+    FuzzySegments,
     LaserScans,
     LocalizationRun,
     Log,
     PoseTrack,
+    Sensor,
     SonarReadings,
 )
-from ..segments.fit import LASER, SONAR, FuzzySegments
 from .atomic import atomic_path
 from .files import file_stem
-from .linemap import LineMap, line_map_from_json
+from .linemap import line_map_from_json
 from .messages import (
     FUZZY_SEGMENT,
     FUZZY_SEGMENT_ARRAY,
@@ -1149,8 +1151,7 @@ def read_segments(path: str | Path) -> tuple[np.ndarray, list[FuzzySegments], li
         for topic, log_time, msg in bag.read(set(present.values())):
             name = topic_name[topic]
             stamp = _stamp_ns(msg.header) or log_time
-            got[name].append((stamp, _segments_of(msg, LASER if name == "laser" else SONAR,
-                                                  stamp)))
+            got[name].append((stamp, _segments_of(msg, Sensor[name.upper()], stamp)))
     for lst in got.values():
         lst.sort(key=lambda p: p[0])
     stamps = np.array(sorted({s for lst in got.values() for s, _ in lst}), dtype=np.int64)

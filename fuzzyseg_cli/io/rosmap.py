@@ -34,9 +34,10 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FuzzysegError
+from ..linemap import LineMap
 from ..segments.fit import fit_line, iterative_end_point_fit
 from .files import read_text
-from .linemap import LineMap, load_line_map
+from .linemap import load_line_map
 
 MAP_SAVER_UNKNOWN = 205  # -, the pixel value map_saver writes for unknown cells
 THIN_WALL_GAP = 1.5  # cells, parallel lines closer than this are the two sides of one wall

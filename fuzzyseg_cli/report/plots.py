@@ -18,7 +18,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 
 from ..io.atomic import atomic_path
-from ..io.linemap import LineMap
+from ..linemap import LineMap
 from ..records import LocalizationRun, PoseTrack
 from .metrics import run_errors
 

@@ -15,8 +15,8 @@ import numpy as np
 from .. import geometry
 from ..config import Config, LaserSegmentConfig, SonarSegmentConfig
 from ..errors import FuzzysegError
-from ..records import SENSORS, LaserScans, Log, PoseTrack
-from .fit import FuzzySegments, transform_segments
+from ..records import SENSORS, FuzzySegments, LaserScans, Log, PoseTrack
+from .fit import transform_segments
 from .laser import extract_laser_segments
 from .sonar import SonarRing
 

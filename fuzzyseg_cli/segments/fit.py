@@ -1,11 +1,9 @@
-"""Fuzzy segments (SPEC §2): a line fitted to collinear points, with trapezoidal uncertainty.
-
-``FuzzySegments`` holds a set of segments as arrays (struct of arrays), in one frame.
+"""Fuzzy segments from points (docs/method.md §2): the eigenvector line fit and the
+trapezoidal uncertainty of a :class:`~fuzzyseg_cli.records.FuzzySegments` set.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -13,57 +11,7 @@ from numba import njit
 from scipy import stats
 
 from .. import fuzzy, geometry
-
-LASER = 0
-SONAR = 1
-
-
-@dataclass
-class FuzzySegments:
-    """``n`` fuzzy segments ``FS = (θ, ρ, tρ, tθ, P_i, P_j, k)`` in one frame.
-
-    ``rho`` (n,) [m] ≥ 0 and ``theta`` (n,) [rad]: the line ``x cos θ + y sin θ = ρ``.
-    ``t_rho``, ``t_theta`` (n, 4): trapezoids of deviations ``(-v0, -v1, v1, v0)`` [m], [rad].
-    ``start``, ``end`` (n, 2) [m]: the endpoints on the line. ``k`` (n,): readings fitted.
-    ``source`` (n,): ``LASER`` or ``SONAR``. ``oldest_ns`` (n,): stamp of the oldest reading.
-    """
-
-    rho: np.ndarray
-    theta: np.ndarray
-    t_rho: np.ndarray
-    t_theta: np.ndarray
-    start: np.ndarray
-    end: np.ndarray
-    k: np.ndarray
-    source: np.ndarray
-    oldest_ns: np.ndarray
-
-    @staticmethod
-    def empty() -> FuzzySegments:
-        z = np.zeros(0)
-        return FuzzySegments(z, z.copy(), np.zeros((0, 4)), np.zeros((0, 4)), np.zeros((0, 2)),
-                             np.zeros((0, 2)), np.zeros(0, dtype=np.int64),
-                             np.zeros(0, dtype=np.int8), np.zeros(0, dtype=np.int64))
-
-    def __len__(self) -> int:
-        return len(self.rho)
-
-    @property
-    def lengths(self) -> np.ndarray:
-        return np.linalg.norm(self.end - self.start, axis=1)
-
-    def select(self, mask: np.ndarray) -> FuzzySegments:
-        return FuzzySegments(*(getattr(self, f)[mask] for f in _FIELDS))
-
-    @staticmethod
-    def concat(parts: list[FuzzySegments]) -> FuzzySegments:
-        parts = [p for p in parts if len(p)]
-        if not parts:
-            return FuzzySegments.empty()
-        return FuzzySegments(*(np.concatenate([getattr(p, f) for p in parts]) for f in _FIELDS))
-
-
-_FIELDS = ("rho", "theta", "t_rho", "t_theta", "start", "end", "k", "source", "oldest_ns")
+from ..records import FuzzySegments, Sensor
 
 
 def fit_line(points: np.ndarray) -> tuple[float, float, float]:
@@ -207,7 +155,7 @@ def t1_trapezoids(s: np.ndarray, k: np.ndarray, rho_floor: float = 0.0) -> np.nd
 
 
 def build_segments(rho: np.ndarray, theta: np.ndarray, t_rho: np.ndarray, start: np.ndarray,
-                   end: np.ndarray, k: np.ndarray, source: int | np.ndarray,
+                   end: np.ndarray, k: np.ndarray, source: Sensor | np.ndarray,
                    oldest_ns: int | np.ndarray) -> FuzzySegments:
     """Assemble :class:`FuzzySegments` from the fitted lines and their complete ``tρ``.
 
@@ -228,7 +176,7 @@ def build_segments(rho: np.ndarray, theta: np.ndarray, t_rho: np.ndarray, start:
 
 
 def fuzzy_segment_from_points(points: np.ndarray, t_extra: np.ndarray | None, config: Any,
-                              source: int, oldest_ns: int,
+                              source: Sensor, oldest_ns: int,
                               origin: np.ndarray | None = None) -> FuzzySegments:
     """One fuzzy segment fitted to ``points`` (k, 2) [m], k ≥ 3, in their frame.
 
@@ -236,7 +184,7 @@ def fuzzy_segment_from_points(points: np.ndarray, t_extra: np.ndarray | None, co
     where ``t1`` comes from the scatter (eq. 5, plus ``config.rho_floor`` [m] if positive)
     and ``t_extra`` (4,) is the sum of the other sources (``t2 ⊕ t3``) or ``None``;
     ``tθ`` from eq. 4. ``config`` is a :class:`LaserSegmentConfig` or
-    :class:`SonarSegmentConfig`; ``source`` is ``LASER`` or ``SONAR``.
+    :class:`SonarSegmentConfig`; ``source`` is a :class:`Sensor`.
 
     ``origin`` (2,): the point from which the offset's standard error is measured (see
     :func:`fit_group`), by default the frame's origin. Give the robot's position when the

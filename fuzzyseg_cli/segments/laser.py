@@ -22,7 +22,8 @@ import numpy as np
 from numba import njit
 
 from ..config import LaserSegmentConfig
-from .fit import LASER, FuzzySegments, build_segments, fit_group, t1_trapezoids
+from ..records import FuzzySegments, Sensor
+from .fit import build_segments, fit_group, t1_trapezoids
 
 
 @njit(cache=True)
@@ -150,5 +151,5 @@ def extract_laser_segments(ranges: np.ndarray, angles: np.ndarray, mount: np.nda
     k = out[:, 7].astype(np.int64)
     # tρ = t1 ⊕ t3 with t3 = 0 at extraction (eq. 7: no travel yet; the local map grows it)
     t1 = t1_trapezoids(out[:, 2], k, config.rho_floor)
-    return build_segments(out[:, 0], out[:, 1], t1, out[:, 3:5], out[:, 5:7], k, LASER,
+    return build_segments(out[:, 0], out[:, 1], t1, out[:, 3:5], out[:, 5:7], k, Sensor.LASER,
                           stamp_ns)

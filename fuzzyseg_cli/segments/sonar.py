@@ -30,7 +30,8 @@ import numpy as np
 from .. import fuzzy
 from ..config import SonarSegmentConfig
 from ..errors import FuzzysegError
-from .fit import SONAR, FuzzySegments, fuzzy_segment_from_points
+from ..records import FuzzySegments, Sensor
+from .fit import fuzzy_segment_from_points
 
 
 def group_readings(points: np.ndarray, delta_max: float, gap: int, ang: float,
@@ -168,7 +169,7 @@ class SonarRing:
                 a = max(float(odom_travelled - self.travelled[sensor, cells].min()), 0.0)
                 t2 = fuzzy.centred(cfg.k1 * d, cfg.k2 * d)
                 t3 = fuzzy.centred(cfg.k3 * a, cfg.k4 * a)
-                seg = fuzzy_segment_from_points(p, fuzzy.tsum(t2, t3), cfg, SONAR,
+                seg = fuzzy_segment_from_points(p, fuzzy.tsum(t2, t3), cfg, Sensor.SONAR,
                                                 int(self.stamps_ns[sensor, cells].min()),
                                                 origin=self._robot)
                 if seg.lengths[0] >= cfg.min_length:

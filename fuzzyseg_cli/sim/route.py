@@ -31,7 +31,7 @@ from scipy.sparse import csgraph
 from ..config import SimConfig
 from ..errors import FuzzysegError
 from ..io.files import read_text
-from ..io.linemap import LineMap
+from ..linemap import LineMap
 
 
 @njit(cache=True)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..io.linemap import LineMap
+from ..linemap import LineMap
 
 
 @njit(cache=True)

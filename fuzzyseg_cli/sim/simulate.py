@@ -20,7 +20,7 @@ import numpy as np
 from ..config import SimConfig
 from ..errors import FuzzysegError
 from ..geometry import wrap_angle
-from ..io.linemap import LineMap
+from ..linemap import LineMap
 from ..records import LaserScans, Log, PoseTrack, SonarReadings
 from . import robot, sensors
 from . import route as route_mod

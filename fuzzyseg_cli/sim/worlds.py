@@ -11,7 +11,8 @@ from importlib import resources
 from pathlib import Path
 
 from ..errors import FuzzysegError
-from ..io.linemap import LineMap, line_map_from_json, load_line_map
+from ..io.linemap import line_map_from_json, load_line_map
+from ..linemap import LineMap
 
 WORLDS: tuple[str, ...] = ("office", "corridor", "lab")
 

@@ -15,8 +15,8 @@ from fuzzyseg_cli.grid.estimate import estimate
 from fuzzyseg_cli.grid.observe import Observer, SensorModel
 from fuzzyseg_cli.grid.predict import predict
 from fuzzyseg_cli.grid.update import moved_enough, update
-from fuzzyseg_cli.io.linemap import LineMap
-from fuzzyseg_cli.segments.fit import LASER, FuzzySegments
+from fuzzyseg_cli.linemap import LineMap
+from fuzzyseg_cli.records import FuzzySegments, Sensor
 
 BOX = LineMap(np.array([[0, 0], [6, 0], [6, 4], [0, 4]], float),
               np.array([[6, 0], [6, 4], [0, 4], [0, 0]], float), np.array(["wall"] * 4))
@@ -41,7 +41,8 @@ def _segment(rho: float, theta: float, half_len: float) -> FuzzySegments:
     tr = np.array([[-0.03, -0.015, 0.015, 0.03]])
     tt = np.array([[-0.01, -0.005, 0.005, 0.01]])
     return FuzzySegments(np.array([rho]), np.array([theta]), tr, tt, (foot - half_len * u)[None],
-                         (foot + half_len * u)[None], np.array([100]), np.array([LASER], np.int8),
+                         (foot + half_len * u)[None], np.array([100]),
+                         np.array([Sensor.LASER], np.int8),
                          np.array([0]))
 
 

@@ -14,7 +14,6 @@ from rosbags.highlevel import AnyReader
 
 from fuzzyseg_cli.errors import FuzzysegError
 from fuzzyseg_cli.geometry import wrap_angle as wrap
-from fuzzyseg_cli.io.linemap import LineMap
 from fuzzyseg_cli.io.log import (
     log_info,
     read_log,
@@ -25,16 +24,18 @@ from fuzzyseg_cli.io.log import (
     write_segments,
 )
 from fuzzyseg_cli.io.messages import msgdef_text, new, typestore
+from fuzzyseg_cli.linemap import LineMap
 from fuzzyseg_cli.records import (
     BeliefSnapshot,
     Estimates,
+    FuzzySegments,
     LaserScans,
     LocalizationRun,
     Log,
     PoseTrack,
+    Sensor,
     SonarReadings,
 )
-from fuzzyseg_cli.segments.fit import LASER, SONAR, FuzzySegments
 
 T0 = 1_700_000_000_123_456_789
 DATASETS = Path("/work/shared/datasets/ros2")
@@ -157,8 +158,9 @@ def make_segments(n, source, seed):
 
 def test_segments_round_trip_with_empty_extractions(tmp_path):
     stamps = T0 + np.arange(3, dtype=np.int64) * 10**8
-    laser = [make_segments(4, LASER, 0), FuzzySegments.empty(), make_segments(1, LASER, 1)]
-    sonar = [make_segments(2, SONAR, 2), make_segments(3, SONAR, 3), FuzzySegments.empty()]
+    L, S = Sensor.LASER, Sensor.SONAR
+    laser = [make_segments(4, L, 0), FuzzySegments.empty(), make_segments(1, L, 1)]
+    sonar = [make_segments(2, S, 2), make_segments(3, S, 3), FuzzySegments.empty()]
     path = tmp_path / "s.segments.mcap"
     write_segments(path, stamps, laser, sonar)
     got_stamps, got_laser, got_sonar = read_segments(path)
@@ -228,9 +230,9 @@ def test_results_round_trip(tmp_path):
 def test_our_files_pass_mcap_doctor(tmp_path):
     write_log(tmp_path / "log.mcap", small_log())
     stamps = T0 + np.arange(2, dtype=np.int64)
-    write_segments(tmp_path / "seg.mcap", stamps, [make_segments(2, LASER, 0)] * 2, [])
+    write_segments(tmp_path / "seg.mcap", stamps, [make_segments(2, Sensor.LASER, 0)] * 2, [])
     write_results(tmp_path / "res.mcap", small_run(), {"cycles": "4"})
-    write_segments(tmp_path / "seg2.mcap", stamps, [], [make_segments(1, SONAR, 0)] * 2,
+    write_segments(tmp_path / "seg2.mcap", stamps, [], [make_segments(1, Sensor.SONAR, 0)] * 2,
                    metadata={"fuzzyseg.segments": {"log": "x.mcap"}})
     # A file without attachments (segments) may get doctor "info" notes, never more.
     for name, infos in (("log.mcap", 0), ("seg.mcap", 3), ("seg2.mcap", 2), ("res.mcap", 0)):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fuzzyseg_cli.io.linemap import LineMap
+from fuzzyseg_cli.linemap import LineMap
 from fuzzyseg_cli.report.mapplot import band_polygons, plot_segment_map
 
 

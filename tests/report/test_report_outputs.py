@@ -12,7 +12,7 @@ from matplotlib import image as mpimg
 
 from fuzzyseg_cli.errors import FuzzysegError
 from fuzzyseg_cli.geometry import wrap_angle as wrap
-from fuzzyseg_cli.io.linemap import LineMap
+from fuzzyseg_cli.linemap import LineMap
 from fuzzyseg_cli.records import Estimates, LocalizationRun, PoseTrack
 from fuzzyseg_cli.report.metrics import RUN_KEYS, STAT_KEYS, read_tum, write_tum
 from fuzzyseg_cli.report.plots import plot_errors, plot_trajectory

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from fuzzyseg_cli.config import SonarSegmentConfig
-from fuzzyseg_cli.segments.fit import SONAR
+from fuzzyseg_cli.records import Sensor
 from fuzzyseg_cli.segments.sonar import SonarRing, group_readings
 
 # a left-looking and a right-looking transducer on a robot driving along +x
@@ -28,7 +28,7 @@ def test_side_looking_wall_trace_gives_one_segment_along_the_wall():
     drive_along_wall(ring, 20)
     segs = ring.extract(odom_travelled=19 * 0.12)
     assert len(segs) == 1
-    assert segs.source[0] == SONAR
+    assert segs.source[0] == Sensor.SONAR
     assert segs.rho[0] == pytest.approx(1.5, abs=0.06)
     assert abs(segs.theta[0] - np.pi / 2) < np.deg2rad(5)
     assert segs.lengths[0] > 1.5

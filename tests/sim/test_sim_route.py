@@ -7,7 +7,7 @@ import pytest
 
 from fuzzyseg_cli.config import SimConfig
 from fuzzyseg_cli.errors import FuzzysegError
-from fuzzyseg_cli.io.linemap import LineMap
+from fuzzyseg_cli.linemap import LineMap
 from fuzzyseg_cli.sim import route
 from fuzzyseg_cli.sim.simulate import simulate
 from fuzzyseg_cli.sim.worlds import WORLDS, load_world

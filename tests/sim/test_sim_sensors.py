@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fuzzyseg_cli.config import SimConfig
-from fuzzyseg_cli.io.linemap import LineMap
+from fuzzyseg_cli.linemap import LineMap
 from fuzzyseg_cli.sim import sensors
 from fuzzyseg_cli.sim.simulate import simulate
 from fuzzyseg_cli.sim.worlds import load_world

@@ -1,0 +1,132 @@
+"""The line map: the project's map type (docs/formats.md "Line map").
+
+Coordinates in metres in frame ``map``. ``material`` is ``wall`` (laser and sonar see it),
+``glass`` (the laser passes through, sonar echoes) or ``dark`` (no laser return, sonar
+echoes). A fused fuzzy segment map also carries per segment ``rho``, ``theta`` (the line
+``x cos θ + y sin θ = ρ``, ρ ≥ 0), ``t_rho``, ``t_theta`` (trapezoids of deviations) and ``k``.
+Reading and writing the JSON file is :mod:`fuzzyseg_cli.io.linemap`.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import FuzzysegError
+
+FORMAT = "fuzzyseg.line_map/1"
+MATERIALS = ("wall", "glass", "dark")
+
+
+@dataclass
+class LineMap:
+    """Map segments as arrays: ``starts``, ``ends`` (S, 2) [m], ``materials`` (S,) str.
+
+    The fuzzy fields are ``None`` for a plain map, else ``rho``, ``theta``, ``k`` (S,) and
+    ``t_rho``, ``t_theta`` (S, 4).
+    """
+
+    starts: np.ndarray
+    ends: np.ndarray
+    materials: np.ndarray
+    frame_id: str = "map"
+    rho: np.ndarray | None = None
+    theta: np.ndarray | None = None
+    t_rho: np.ndarray | None = None
+    t_theta: np.ndarray | None = None
+    k: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        self.starts = np.asarray(self.starts, dtype=float).reshape(-1, 2)
+        self.ends = np.asarray(self.ends, dtype=float).reshape(-1, 2)
+        self.materials = np.asarray(self.materials, dtype="<U5").reshape(-1)
+        if not (len(self.starts) == len(self.ends) == len(self.materials)):
+            raise FuzzysegError("line map: starts, ends and materials differ in length")
+
+    def __len__(self) -> int:
+        return len(self.starts)
+
+    @property
+    def is_fuzzy(self) -> bool:
+        return self.t_rho is not None
+
+    @property
+    def lengths(self) -> np.ndarray:
+        return np.linalg.norm(self.ends - self.starts, axis=1)
+
+    def bounds(self, margin: float = 0.0) -> tuple[float, float, float, float]:
+        """Bounding box ``(xmin, ymin, xmax, ymax)`` of all segments, grown by ``margin``."""
+        if len(self) == 0:
+            raise FuzzysegError("line map has no segments")
+        pts = np.vstack([self.starts, self.ends])
+        lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
+        return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+    def select(self, mask: np.ndarray) -> LineMap:
+        """The map restricted to the segments where ``mask`` is true."""
+        pick = lambda a: None if a is None else a[mask]  # noqa: E731
+        return LineMap(self.starts[mask], self.ends[mask], self.materials[mask], self.frame_id,
+                       pick(self.rho), pick(self.theta), pick(self.t_rho), pick(self.t_theta),
+                       pick(self.k))
+
+    def to_dict(self) -> dict:
+        segs = []
+        for i in range(len(self)):
+            seg = {"start": [float(v) for v in self.starts[i]],
+                   "end": [float(v) for v in self.ends[i]],
+                   "material": str(self.materials[i])}
+            if self.is_fuzzy:
+                seg.update(rho=float(self.rho[i]), theta=float(self.theta[i]),
+                           t_rho=[float(v) for v in self.t_rho[i]],
+                           t_theta=[float(v) for v in self.t_theta[i]], k=int(self.k[i]))
+            segs.append(seg)
+        return {"format": FORMAT, "frame_id": self.frame_id, "segments": segs}
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=1)
+
+
+def line_map_from_dict(data: object, source: str = "line map") -> LineMap:
+    """Build a :class:`LineMap` from parsed JSON, with one-line errors for bad content."""
+    if not isinstance(data, dict) or "segments" not in data:
+        raise FuzzysegError(f"{source}: not a line map (no 'segments' list)")
+    fmt = data.get("format", FORMAT)
+    if fmt != FORMAT:
+        raise FuzzysegError(f"{source}: unsupported format {fmt!r} (expected {FORMAT!r})")
+    segs = data["segments"]
+    if not isinstance(segs, list) or not segs:
+        raise FuzzysegError(f"{source}: 'segments' must be a non-empty list")
+    starts, ends, mats = [], [], []
+    fuzzy = all(isinstance(s, dict) and "t_rho" in s for s in segs)
+    rho, theta, t_rho, t_theta, k = [], [], [], [], []
+    for i, s in enumerate(segs):
+        try:
+            a = [float(v) for v in s["start"]]
+            b = [float(v) for v in s["end"]]
+            if len(a) != 2 or len(b) != 2:
+                raise ValueError
+        except (KeyError, TypeError, ValueError):
+            raise FuzzysegError(
+                f"{source}: segment {i} needs 'start' and 'end' as [x, y]") from None
+        mat = s.get("material", "wall")
+        if mat not in MATERIALS:
+            raise FuzzysegError(f"{source}: segment {i} has unknown material {mat!r}")
+        starts.append(a)
+        ends.append(b)
+        mats.append(mat)
+        if fuzzy:
+            try:
+                rho.append(float(s["rho"]))
+                theta.append(float(s["theta"]))
+                t_rho.append([float(v) for v in s["t_rho"]][:4])
+                t_theta.append([float(v) for v in s["t_theta"]][:4])
+                k.append(int(s.get("k", 1)))
+            except (KeyError, TypeError, ValueError):
+                raise FuzzysegError(f"{source}: segment {i} has malformed fuzzy fields") from None
+    m = LineMap(np.array(starts), np.array(ends), np.array(mats), str(data.get("frame_id", "map")))
+    if fuzzy:
+        m.rho, m.theta = np.array(rho), np.array(theta)
+        m.t_rho, m.t_theta, m.k = np.array(t_rho), np.array(t_theta), np.array(k)
+    return m
