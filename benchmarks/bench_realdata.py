@@ -107,7 +107,8 @@ def _timing(run_info: dict[str, str]) -> dict[str, float]:
 def run_intel(data: Path, work: Path, figures: Path) -> dict:
     """Intel lab: import, map from the reference poses, localize from raw odometry, score."""
     from fuzzyseg_cli.io.linemap import load_line_map
-    from fuzzyseg_cli.io.log import read_log, read_results
+    from fuzzyseg_cli.io.logs import read_log
+    from fuzzyseg_cli.io.results import read_results
     from fuzzyseg_cli.report.metrics import run_errors
 
     src = data / INTEL_LOG
@@ -209,7 +210,8 @@ def plot_olin_points(line_map, points: np.ndarray, dist: np.ndarray, poses: np.n
 
 def run_olin(data: Path, work: Path, figures: Path) -> dict:
     """Olin bag (MCAP and db3) against the ROS map: convergence and scan-to-wall distances."""
-    from fuzzyseg_cli.io.log import read_log, read_results
+    from fuzzyseg_cli.io.logs import read_log
+    from fuzzyseg_cli.io.results import read_results
 
     yaml = data / OLIN_MAP
     cfg = _config_args(OLIN_CONFIG)

@@ -37,7 +37,8 @@ PAPER = {
 def run_one(world: str, seed: int, duration: float) -> str:
     """Simulate, localize and save one experiment; returns the results path."""
     from fuzzyseg_cli.config import Config
-    from fuzzyseg_cli.io.log import write_log, write_results
+    from fuzzyseg_cli.io.logs import write_log
+    from fuzzyseg_cli.io.results import write_results
     from fuzzyseg_cli.localize import localize
     from fuzzyseg_cli.sim.simulate import simulate
     from fuzzyseg_cli.sim.worlds import load_world
@@ -65,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",")]
 
-    from fuzzyseg_cli.io.log import read_results
+    from fuzzyseg_cli.io.results import read_results
     from fuzzyseg_cli.report.report import make_report
 
     LOGS.mkdir(parents=True, exist_ok=True)

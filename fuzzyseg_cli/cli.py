@@ -95,7 +95,7 @@ def topics(f: Callable) -> Callable:
 
 def _read_log(path: str, scan_topic: str, odom_topic: str, sonar_topic: str,
               base_frame: str):  # noqa: ANN202
-    from .io.log import read_log
+    from .io.logs import read_log
     return read_log(path, scan_topic=scan_topic, odom_topic=odom_topic, sonar_topic=sonar_topic,
                     base_frame=base_frame)
 
@@ -139,7 +139,7 @@ def simulate(world: str, duration: float | None, seed: int | None, route: str | 
       fuzzyseg simulate --world corridor --duration 300 --seed 2
       fuzzyseg simulate --world my_floor.json --route tour.json --out logs/floor.mcap
     """
-    from .io.log import write_log
+    from .io.logs import write_log
     from .sim.route import load_route
     from .sim.simulate import simulate as run_simulation
     from .sim.worlds import load_world, world_name
@@ -191,7 +191,7 @@ def segments(log_path: str, out: str | None, sensors: str, as_json: bool, scan_t
     use = _sensors(sensors)
     import numpy as np
 
-    from .io.log import write_segments
+    from .io.segfile import write_segments
     from .segments import segments_from_log
 
     log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame)
@@ -264,7 +264,7 @@ def map_cmd(log_path: str | None, poses: str, from_grid: str | None, sensors: st
         if not log_path:
             raise FuzzysegError("missing LOG (or --from-grid MAP.yaml); see fuzzyseg map --help")
         from .fusion import build_global_map
-        from .io.log import read_results
+        from .io.results import read_results
 
         log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame)
         reference = log.line_map
@@ -320,7 +320,7 @@ def localize(log_path: str, map_path: str | None, sensors: str, out: str | None,
     """
     cfg = load_config(config_path, sets)
     use = _sensors(sensors)
-    from .io.log import write_results
+    from .io.results import write_results
     from .localize import localize as run_localization
 
     log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame)
@@ -373,7 +373,7 @@ def report(results: tuple[str, ...], out: str | None, compare: tuple[str, ...], 
       fuzzyseg report logs/a.localized.mcap logs/b.localized.mcap --out logs/ab
       fuzzyseg report logs/run.localized.mcap --compare amcl=amcl.tum --json
     """
-    from .io.log import read_results
+    from .io.results import read_results
     from .report.metrics import read_tum
     from .report.report import make_report
 
@@ -418,7 +418,7 @@ def info(log_path: str, as_json: bool) -> None:
       fuzzyseg info logs/office-seed0.mcap
       fuzzyseg info path/to/rosbag2_folder --json
     """
-    from .io.log import log_info
+    from .io.logs import log_info
 
     data = log_info(log_path)
     if as_json:
@@ -457,7 +457,7 @@ def import_carmen(file: str, out: str | None, map_path: str | None, quiet: bool)
       fuzzyseg import carmen intel.log --map intel.json --out logs/intel.mcap
     """
     from .io.carmen import read_carmen
-    from .io.log import write_log
+    from .io.logs import write_log
 
     log = read_carmen(file)
     if map_path:

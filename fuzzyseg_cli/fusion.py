@@ -221,14 +221,15 @@ def fuse_pair(segs: FuzzySegments, i: int, j: int, config: FusionConfig) -> Fuzz
 
 
 def _fuse_all_tracked(segs: FuzzySegments, config: FusionConfig,
-                      tags: dict[str, tuple[np.ndarray, str]] | None = None,
+                      tags: dict[str, tuple[np.ndarray, np.ufunc]] | None = None,
                       active: np.ndarray | None = None, k_cap: int | None = None
                       ) -> tuple[FuzzySegments, dict[str, np.ndarray]]:
     """:func:`fuse_all`, carrying per-segment ``tags`` through the fusions.
 
-    ``tags`` maps a name to ``(values (n,), how)`` with ``how`` one of ``"max"``, ``"sum"``,
-    ``"or"``. With ``active`` (bool (n,)) only pairs touching an active segment are tried;
-    a fused segment is active in the next round.
+    ``tags`` maps a name to ``(values (n,), combine)``: ``combine`` (``np.maximum``,
+    ``np.add``, ``np.logical_or``) gives a fused segment's value from
+    its two parts'. With ``active`` (bool (n,)) only pairs touching an active segment are
+    tried; a fused segment is active in the next round.
     """
     tags = dict(tags or {})
     vals = {name: np.asarray(v).copy() for name, (v, _) in tags.items()}
@@ -250,15 +251,9 @@ def _fuse_all_tracked(segs: FuzzySegments, config: FusionConfig,
         fused = _fuse_pairs(segs, I, J, config, k_cap)
         rest = ~used
         segs = FuzzySegments.concat([segs.select(rest), fused])
-        for name, (_, how) in tags.items():
+        for name, (_, combine) in tags.items():
             v = vals[name]
-            if how == "max":
-                new = np.maximum(v[I], v[J])
-            elif how == "sum":
-                new = v[I] + v[J]
-            else:
-                new = v[I] | v[J]
-            vals[name] = np.concatenate([v[rest], new])
+            vals[name] = np.concatenate([v[rest], combine(v[I], v[J])])
         if act is not None:
             act = np.concatenate([act[rest], np.ones(len(I), dtype=bool)])
     return segs, vals
@@ -325,8 +320,8 @@ class LocalMap:
         fresh = np.concatenate([self._fresh, np.ones(len(new), dtype=bool)])
         updated = np.concatenate([self._updated_at, np.full(len(new), now)])
         active = np.concatenate([np.zeros(len(kept), dtype=bool), np.ones(len(new), dtype=bool)])
-        segs, vals = _fuse_all_tracked(segs, cfg, {"fresh": (fresh, "or"),
-                                                  "updated": (updated, "max")}, active=active)
+        segs, vals = _fuse_all_tracked(segs, cfg, {"fresh": (fresh, np.logical_or),
+                                                  "updated": (updated, np.maximum)}, active=active)
         fresh, updated = vals["fresh"], vals["updated"]
         keep = ((now - updated <= cfg.max_travel) & (segs.t_rho[:, 3] <= cfg.max_t_rho)
                 & (segs.lengths >= cfg.min_length))
@@ -460,7 +455,7 @@ def build_global_map(log, poses, config: Config, sensors: tuple[str, ...] = ("la
         both = FuzzySegments.concat([m, placed])
         active = np.concatenate([np.zeros(len(m), bool), np.ones(len(placed), bool)])
         cnt = np.concatenate([obs, np.ones(len(placed), dtype=np.int64)])
-        m, vals = _fuse_all_tracked(both, cfg, {"obs": (cnt, "sum")}, active=active,
+        m, vals = _fuse_all_tracked(both, cfg, {"obs": (cnt, np.add)}, active=active,
                                     k_cap=cfg.global_k_cap)
         return m, vals["obs"]
 

@@ -51,12 +51,12 @@ def test_observations_are_cut_to_the_observation_range() -> None:
     import numpy as np
 
     from fuzzyseg_cli.localize import clip_to_range
-    from fuzzyseg_cli.segments.fit import LASER, FuzzySegments
+    from fuzzyseg_cli.records import FuzzySegments, Sensor
 
     segs = FuzzySegments(np.array([2.0, 20.0]), np.array([0.0, 0.0]), np.zeros((2, 4)),
                          np.zeros((2, 4)), np.array([[2.0, -10.0], [20.0, -1.0]]),
                          np.array([[2.0, 10.0], [20.0, 1.0]]), np.array([50, 50]),
-                         np.array([LASER, LASER], np.int8), np.zeros(2, np.int64))
+                         np.array([Sensor.LASER] * 2, np.int8), np.zeros(2, np.int64))
     out = clip_to_range(segs, 8.0)
     assert len(out) == 1  # the wall 20 m away is dropped
     assert np.allclose(np.abs(out.start[0, 1]), np.sqrt(64 - 4)) and out.rho[0] == 2.0

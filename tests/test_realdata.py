@@ -49,7 +49,7 @@ def olin_runs(tmp_path_factory: pytest.TempPathFactory) -> dict:
 @needs_olin
 @pytest.mark.parametrize("form", ["mcap", "db3"])
 def test_olin_bag_localizes_end_to_end(olin_runs: dict, form: str) -> None:
-    from fuzzyseg_cli.io.log import read_results
+    from fuzzyseg_cli.io.results import read_results
 
     run = read_results(olin_runs[form])
     est = run.estimates
@@ -65,7 +65,7 @@ def test_olin_bag_localizes_end_to_end(olin_runs: dict, form: str) -> None:
 
 @needs_olin
 def test_olin_mcap_and_db3_give_the_same_result(olin_runs: dict) -> None:
-    from fuzzyseg_cli.io.log import read_results
+    from fuzzyseg_cli.io.results import read_results
 
     a = read_results(olin_runs["mcap"]).estimates
     b = read_results(olin_runs["db3"]).estimates
@@ -76,7 +76,8 @@ def test_olin_mcap_and_db3_give_the_same_result(olin_runs: dict) -> None:
 
 @needs_olin
 def test_olin_scan_points_fall_on_the_map_walls(olin_runs: dict) -> None:
-    from fuzzyseg_cli.io.log import read_log, read_results
+    from fuzzyseg_cli.io.logs import read_log
+    from fuzzyseg_cli.io.results import read_results
     from fuzzyseg_cli.report.metrics import scan_points
     from fuzzyseg_cli.sim.route import distance_to_segments
 
@@ -101,7 +102,7 @@ def test_olin_bag_reports_through_the_cli(olin_runs: dict, tmp_path: Path,
 
 @needs_intel
 def test_intel_import_counts(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    from fuzzyseg_cli.io.log import read_log
+    from fuzzyseg_cli.io.logs import read_log
 
     target = tmp_path / "intel.mcap"
     assert main(["import", "carmen", str(INTEL), "--out", str(target)]) == 0

@@ -21,6 +21,33 @@ FUZZY_SEGMENT = "fuzzyseg_msgs/msg/FuzzySegment"
 FUZZY_SEGMENT_ARRAY = "fuzzyseg_msgs/msg/FuzzySegmentArray"
 LOCALIZATION_STATE = "fuzzyseg_msgs/msg/LocalizationState"
 
+# Standard ROS 2 types fuzzyseg reads and writes
+LASER_SCAN = "sensor_msgs/msg/LaserScan"
+
+
+RANGE = "sensor_msgs/msg/Range"
+
+
+ODOMETRY = "nav_msgs/msg/Odometry"
+
+
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+
+
+POSE_COV_STAMPED = "geometry_msgs/msg/PoseWithCovarianceStamped"
+
+
+POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
+
+
+OCCUPANCY_GRID = "nav_msgs/msg/OccupancyGrid"
+
+
+MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
+
+
+POSE_TYPES = (ODOMETRY, POSE_COV_STAMPED, POSE_STAMPED)
+
 #: The ``fuzzyseg_msgs`` definitions, exactly as CONTRACT states them.
 CUSTOM_MSGS: dict[str, str] = {
     FUZZY_SEGMENT: """\

@@ -14,16 +14,10 @@ from rosbags.highlevel import AnyReader
 
 from fuzzyseg_cli.errors import FuzzysegError
 from fuzzyseg_cli.geometry import wrap_angle as wrap
-from fuzzyseg_cli.io.log import (
-    log_info,
-    read_log,
-    read_results,
-    read_segments,
-    write_log,
-    write_results,
-    write_segments,
-)
+from fuzzyseg_cli.io.logs import log_info, read_log, write_log
 from fuzzyseg_cli.io.messages import msgdef_text, new, typestore
+from fuzzyseg_cli.io.results import read_results, write_results
+from fuzzyseg_cli.io.segfile import read_segments, write_segments
 from fuzzyseg_cli.linemap import LineMap
 from fuzzyseg_cli.records import (
     BeliefSnapshot,
@@ -433,7 +427,7 @@ def test_rosbag2_folder_holding_our_file(tmp_path):
 
 def test_fast_packers_match_rosbags_serialization():
     """The numpy CDR packers write exactly what rosbags' serializer writes."""
-    from fuzzyseg_cli.io.log import _pack_odometry, _pack_scans, _pack_sonar
+    from fuzzyseg_cli.io.cdr import pack_odometry, pack_scans, pack_sonar
 
     store = typestore()
     log = small_log()
@@ -444,7 +438,7 @@ def test_fast_packers_match_rosbags_serialization():
                              nanosec=int(stamp) % 10**9))
 
     for track in (log.odom, log.ground_truth):
-        for i, raw in enumerate(_pack_odometry(track)):
+        for i, raw in enumerate(pack_odometry(track)):
             yaw = track.poses[i, 2]
             twist = new("geometry_msgs/msg/Twist")
             if track.velocities is not None:
@@ -460,7 +454,7 @@ def test_fast_packers_match_rosbags_serialization():
                       twist=new("geometry_msgs/msg/TwistWithCovariance", twist=twist))
             assert raw == bytes(store.serialize_cdr(msg, "nav_msgs/msg/Odometry"))
     s = log.scans
-    for i, raw in enumerate(_pack_scans(s)):
+    for i, raw in enumerate(pack_scans(s)):
         msg = new("sensor_msgs/msg/LaserScan", header=header(s.stamps_ns[i], s.frame_id),
                   angle_min=s.angle_min, angle_increment=s.angle_increment,
                   angle_max=s.angle_min + (s.ranges.shape[1] - 1) * s.angle_increment,
@@ -468,7 +462,7 @@ def test_fast_packers_match_rosbags_serialization():
         assert raw == bytes(store.serialize_cdr(msg, "sensor_msgs/msg/LaserScan"))
     r = log.sonar
     r.sensor = r.sensor + np.array([0, 10, 0, 0, 0, 0, 0, 0])  # two-digit frame name too
-    for i, raw in enumerate(_pack_sonar(r)):
+    for i, raw in enumerate(pack_sonar(r)):
         msg = new("sensor_msgs/msg/Range", header=header(r.stamps_ns[i], f"sonar_{r.sensor[i]}"),
                   radiation_type=0, field_of_view=r.field_of_view, min_range=r.min_range,
                   max_range=r.max_range, range=r.ranges[i])
@@ -477,7 +471,7 @@ def test_fast_packers_match_rosbags_serialization():
 
 @pytest.mark.parametrize("source", ["ours", "olin-mac-first-floor", "olin-mac-first-floor-db3"])
 def test_bulk_decoding_equals_message_by_message_decoding(tmp_path, monkeypatch, source):
-    import fuzzyseg_cli.io.log as log_module
+    import fuzzyseg_cli.io.logs as log_module
 
     if source == "ours":
         path = tmp_path / "ours.mcap"
@@ -487,7 +481,7 @@ def test_bulk_decoding_equals_message_by_message_decoding(tmp_path, monkeypatch,
         if not path.is_dir():
             pytest.skip(f"{path} is absent")
     fast = read_log(path)
-    monkeypatch.setattr(log_module, "_table", lambda raws: None)
+    monkeypatch.setattr(log_module, "cdr_table", lambda raws: None)
     slow = read_log(path)
     np.testing.assert_array_equal(fast.scans.ranges, slow.scans.ranges)
     np.testing.assert_array_equal(fast.scans.stamps_ns, slow.scans.stamps_ns)

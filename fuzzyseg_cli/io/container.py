@@ -1,0 +1,444 @@
+"""The MCAP container and ROS 2 bags: open, list, iterate raw messages, write.
+
+:func:`open_bag` opens a bare ``.mcap`` file, a rosbag2 folder (``metadata.yaml`` + mcap
+or sqlite3 ``.db3`` storage) or a ``.db3`` file; ``.db3`` carries no definitions and is
+decoded with the ROS 2 Humble types. :class:`McapOut` writes MCAP with the ROS 2 profile:
+CDR messages with their ``ros2msg`` definitions embedded (docs/formats.md).
+
+Damaged files: a file that is not MCAP (bad magic) and a truncated MCAP file (no footer, or
+the data ends inside a record) raise :class:`FuzzysegError`. We deliberately do not read
+"what is intact" of a truncated log: a silently shortened log would give wrong durations
+and metrics without anyone noticing. The message names ``pymcap-cli recover``, which
+salvages the intact part into a new, valid file.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Iterator
+from pathlib import Path
+
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap.records import Attachment, Channel, Footer, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+
+from .. import __version__
+from ..errors import FuzzysegError
+from .atomic import atomic_path
+from .messages import msgdef_text, typestore, typestore_from_definitions
+
+MAGIC = b"\x89MCAP0\r\n"
+
+
+# /tf_static must be latched (transient local) for `ros2 bag play` to hand it to late
+# subscribers; rosbag2 reads the QoS from this channel metadata key.
+LATCHED_QOS = (
+    "- history: 1\n  depth: 1\n  reliability: 1\n  durability: 1\n"
+    "  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n"
+    "  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: 1\n"
+    "  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n"
+    "  avoid_ros_namespace_conventions: false"
+)
+
+
+class McapOut:
+    """An MCAP writer for ROS 2 CDR messages with embedded ``ros2msg`` schemas."""
+
+    def __init__(self, stream: object, summary_offsets: bool) -> None:
+        # Writer settings, checked with `pymcap-cli doctor` (see tests/io/test_log.py):
+        # * `mcap` 1.6's Writer always writes SummaryOffset records for the AttachmentIndex
+        #   and MetadataIndex groups, even when a file has no attachment or no metadata;
+        #   doctor reports each such offset as an ERROR (SUMMARY_OFFSET_WITHOUT_GROUP). So
+        #   summary offsets are written only when the file has both attachments and
+        #   metadata; otherwise doctor notes only an "info" (MISSING_SUMMARY_OFFSETS), and
+        #   the `mcap` and `rosbags` readers do not need the offsets (they read the summary
+        #   section from the footer's summary_start).
+        # * Message.sequence all zero is another doctor "info": we number messages per
+        #   channel from 1, as rosbag2 does.
+        # * Messages are written in log-time order, so players see monotonic time.
+        # The rest are the defaults: zstd chunks of 1 MiB, chunk and message indexes,
+        # statistics, CRCs.
+        self.writer = Writer(stream, compression=CompressionType.ZSTD,
+                             use_summary_offsets=summary_offsets)
+        self.writer.start(profile="ros2", library=f"fuzzyseg {__version__}")
+        self.store = typestore()
+        self.schemas: dict[str, int] = {}
+        self.channels: dict[str, int] = {}
+        self.sequence: dict[int, int] = {}
+        self.pending: list[tuple[int, int, int, bytes]] = []
+
+    def channel(self, topic: str, typename: str) -> int:
+        if topic not in self.channels:
+            if typename not in self.schemas:
+                self.schemas[typename] = self.writer.register_schema(
+                    name=typename, encoding="ros2msg", data=msgdef_text(typename).encode())
+            meta = {"offered_qos_profiles": LATCHED_QOS} if topic == "/tf_static" else {}
+            cid = self.writer.register_channel(topic=topic, message_encoding="cdr",
+                                               schema_id=self.schemas[typename], metadata=meta)
+            self.channels[topic] = cid
+            self.sequence[cid] = 0
+        return self.channels[topic]
+
+    def add(self, topic: str, typename: str, msg: object, stamp_ns: int) -> None:
+        self.add_raw(topic, typename, bytes(self.store.serialize_cdr(msg, typename)), stamp_ns)
+
+    def add_raw(self, topic: str, typename: str, raw: bytes, stamp_ns: int) -> None:
+        """Queue CDR bytes (with the encapsulation header) of a ``typename`` message."""
+        cid = self.channel(topic, typename)
+        self.pending.append((int(stamp_ns), len(self.pending), cid, raw))
+
+    def finish(self, attachments: dict[str, bytes], metadata: dict[str, dict[str, str]],
+               stamp_ns: int) -> None:
+        self.pending.sort(key=lambda p: (p[0], p[1]))
+        for stamp, _, cid, raw in self.pending:
+            seq = self.sequence[cid] = self.sequence[cid] + 1
+            self.writer.add_message(cid, log_time=stamp, data=raw, publish_time=stamp,
+                                    sequence=seq)
+        for name, data in attachments.items():
+            self.writer.add_attachment(create_time=int(stamp_ns), log_time=int(stamp_ns),
+                                       name=name, media_type="application/json", data=data)
+        for name, values in metadata.items():
+            self.writer.add_metadata(name, {str(k): str(v) for k, v in values.items()})
+        self.writer.finish()
+
+
+def write_mcap(path: str | Path, fill: callable, attachments: dict[str, bytes],
+                metadata: dict[str, dict[str, str]], stamp_ns: int) -> None:
+    with atomic_path(path) as tmp, open(tmp, "wb") as stream:
+        out = McapOut(stream, summary_offsets=bool(attachments) and bool(metadata))
+        fill(out)
+        out.finish(attachments, metadata, stamp_ns)
+
+
+class Bag:
+    """One opened log: its topics and a way to iterate and decode its messages."""
+
+    kind = ""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.topics: dict[str, str] = {}  # topic -> message type
+        self.counts: dict[str, int] = {}
+        self.start_ns = 0
+        self.end_ns = 0
+        self.attachments: list[tuple[str, int]] = []
+        self.metadata_names: list[str] = []
+
+    def read_raw(self, topics: set[str]) -> Iterator[tuple[str, int, bytes]]:
+        """Yield (topic, log time [ns], CDR bytes) of ``topics``."""
+        raise NotImplementedError
+
+    def decode(self, raw: bytes, topic: str) -> object:
+        """The message of ``topic`` that ``raw`` encodes."""
+        raise NotImplementedError
+
+    def read(self, topics: set[str]) -> Iterator[tuple[str, int, object]]:
+        """Yield (topic, log time [ns], decoded message) of ``topics``."""
+        for topic, log_time, raw in self.read_raw(topics):
+            yield topic, log_time, self.decode(raw, topic)
+
+    def attachment(self, name: str) -> bytes | None:
+        return None
+
+    def metadata(self) -> dict[str, dict[str, str]]:
+        return {}
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> Bag:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class McapFile:
+    """One MCAP file: indexed access through its summary, or a sequential scan without one."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        try:
+            self.stream = open(path, "rb")  # noqa: SIM115 - closed by close()
+        except OSError as exc:
+            raise FuzzysegError(f"{path}: cannot open ({exc.strerror})") from None
+        size = path.stat().st_size
+        head = self.stream.read(len(MAGIC))
+        if head != MAGIC:
+            self.stream.close()
+            hint = ("; ROS 1 bags are not supported: convert it with `rosbags-convert`"
+                    if path.suffix == ".bag" else "")
+            raise FuzzysegError(f"{path}: not an MCAP file (bad magic){hint}")
+        self.stream.seek(max(0, size - len(MAGIC)))
+        complete = size > 2 * len(MAGIC) and self.stream.read(len(MAGIC)) == MAGIC
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, Channel] = {}
+        self.counts: dict[int, int] = defaultdict(int)
+        self.start_ns = self.end_ns = 0
+        self.attachments: list[tuple[str, int]] = []
+        self.metadata_names: list[str] = []
+        self.summary = None
+        self.reader = None
+        if complete:
+            self.stream.seek(0)
+            self.reader = make_reader(self.stream)
+            try:
+                self.summary = self.reader.get_summary()
+            except (McapError, ValueError, EOFError):
+                self.summary = None
+        if self.summary is not None and (self.summary.chunk_indexes
+                                         or (self.summary.statistics is not None
+                                             and self.summary.statistics.message_count == 0)):
+            self._from_summary()
+        else:
+            self._scan(size)
+
+    def _from_summary(self) -> None:
+        s = self.summary
+        self.schemas = dict(s.schemas)
+        self.channels = dict(s.channels)
+        self.attachments = [(a.name, a.data_size) for a in s.attachment_indexes]
+        self.metadata_names = [m.name for m in s.metadata_indexes]
+        self.messages = None
+        if s.statistics is not None:
+            self.counts.update(s.statistics.channel_message_counts)
+            self.start_ns = s.statistics.message_start_time
+            self.end_ns = s.statistics.message_end_time
+        else:
+            times = [(c.message_start_time, c.message_end_time) for c in s.chunk_indexes]
+            self.start_ns = min(t[0] for t in times)
+            self.end_ns = max(t[1] for t in times)
+            for _, channel, _ in self.reader.iter_messages():
+                self.counts[channel.id] += 1
+
+    def _scan(self, size: int) -> None:
+        """Read every record in file order; a file that ends early is truncated."""
+        self.messages: list[Message] = []
+        self.attachment_data: dict[str, bytes] = {}
+        self.metadata_records: dict[str, dict[str, str]] = {}
+        self.stream.seek(0)
+        footer = False
+        try:
+            for rec in StreamReader(self.stream).records:
+                if isinstance(rec, Schema):
+                    self.schemas[rec.id] = rec
+                elif isinstance(rec, Channel):
+                    self.channels[rec.id] = rec
+                elif isinstance(rec, Message):
+                    self.messages.append(rec)
+                elif isinstance(rec, Attachment):
+                    self.attachment_data[rec.name] = rec.data
+                    self.attachments.append((rec.name, len(rec.data)))
+                elif isinstance(rec, Metadata):
+                    self.metadata_records[rec.name] = dict(rec.metadata)
+                    self.metadata_names.append(rec.name)
+                elif isinstance(rec, Footer):
+                    footer = True
+        except Exception:  # noqa: BLE001 - struct.error, EOFError, McapError, zstd...
+            raise FuzzysegError(
+                f"{self.path}: truncated MCAP file (it ends inside a record after {size} bytes, "
+                "with no footer or summary); salvage the intact part with `pymcap-cli recover`"
+            ) from None
+        if not footer:
+            raise FuzzysegError(
+                f"{self.path}: truncated MCAP file (no footer after {size} bytes); salvage "
+                "the intact part with `pymcap-cli recover`")
+        for m in self.messages:
+            self.counts[m.channel_id] += 1
+        if self.messages:
+            self.start_ns = min(m.log_time for m in self.messages)
+            self.end_ns = max(m.log_time for m in self.messages)
+
+    def iter_raw(self, channel_ids: set[int]) -> Iterator[tuple[int, int, bytes]]:
+        if self.messages is not None:
+            for m in self.messages:
+                if m.channel_id in channel_ids:
+                    yield m.channel_id, m.log_time, m.data
+            return
+        topics = [self.channels[c].topic for c in channel_ids]
+        try:
+            for _, channel, m in self.reader.iter_messages(topics=topics, log_time_order=False):
+                yield channel.id, m.log_time, m.data
+        except (McapError, ValueError, EOFError) as exc:
+            raise FuzzysegError(f"{self.path}: damaged MCAP file ({exc})") from None
+
+    def attachment(self, name: str) -> bytes | None:
+        if self.messages is not None:
+            return self.attachment_data.get(name)
+        if name not in (a[0] for a in self.attachments):
+            return None
+        for a in self.reader.iter_attachments():
+            if a.name == name:
+                return a.data
+        return None
+
+    def metadata(self) -> dict[str, dict[str, str]]:
+        if self.messages is not None:
+            return dict(self.metadata_records)
+        return {m.name: dict(m.metadata) for m in self.reader.iter_metadata()}
+
+    def close(self) -> None:
+        self.stream.close()
+
+
+class McapBag(Bag):
+    """One MCAP file, or the MCAP files of a rosbag2 folder, decoded with their schemas."""
+
+    def __init__(self, path: Path, files: list[Path], kind: str = "mcap") -> None:
+        super().__init__(path)
+        self.kind = kind
+        self.files: list[McapFile] = []
+        try:
+            for f in files:
+                self.files.append(McapFile(f))
+        except BaseException:
+            self.close()
+            raise
+        definitions: dict[str, str] = {}
+        self.encodings: dict[str, str] = {}
+        starts, ends = [], []
+        for f in self.files:
+            for cid, ch in f.channels.items():
+                schema = f.schemas.get(ch.schema_id)
+                typename = schema.name if schema is not None else ""
+                if schema is not None and schema.encoding == "ros2msg":
+                    definitions.setdefault(typename, schema.data.decode("utf-8", "replace"))
+                elif typename:
+                    definitions.setdefault(typename, "")
+                self.topics.setdefault(ch.topic, typename)
+                self.encodings.setdefault(ch.topic, ch.message_encoding)
+                self.counts[ch.topic] = self.counts.get(ch.topic, 0) + f.counts.get(cid, 0)
+            if any(f.counts.values()):
+                starts.append(f.start_ns)
+                ends.append(f.end_ns)
+            self.attachments += f.attachments
+            self.metadata_names += f.metadata_names
+        self.start_ns = min(starts, default=0)
+        self.end_ns = max(ends, default=0)
+        self.store, self.undecodable = typestore_from_definitions(
+            {k: v for k, v in definitions.items() if k})
+
+    def read_raw(self, topics: set[str]) -> Iterator[tuple[str, int, bytes]]:
+        for topic in topics:
+            typename = self.topics[topic]
+            if self.encodings[topic] != "cdr":
+                raise FuzzysegError(f"{self.path}: topic {topic} is encoded as "
+                                    f"{self.encodings[topic]!r}, not ROS 2 CDR")
+            if typename in self.undecodable or not typename:
+                raise FuzzysegError(f"{self.path}: topic {topic} has type {typename!r}, which "
+                                    "has no usable definition in the file")
+        for f in self.files:
+            ids = {cid for cid, ch in f.channels.items() if ch.topic in topics}
+            for cid, log_time, raw in f.iter_raw(ids):
+                yield f.channels[cid].topic, log_time, raw
+
+    def decode(self, raw: bytes, topic: str) -> object:
+        typename = self.topics[topic]
+        try:
+            return self.store.deserialize_cdr(raw, typename)
+        except Exception as exc:  # noqa: BLE001 - rosbags SerdeError and friends
+            raise FuzzysegError(
+                f"{self.path}: cannot decode a {typename} on {topic} ({exc})") from None
+
+    def attachment(self, name: str) -> bytes | None:
+        for f in self.files:
+            data = f.attachment(name)
+            if data is not None:
+                return data
+        return None
+
+    def metadata(self) -> dict[str, dict[str, str]]:
+        out: dict[str, dict[str, str]] = {}
+        for f in self.files:
+            out.update(f.metadata())
+        return out
+
+    def close(self) -> None:
+        for f in self.files:
+            f.close()
+
+
+class RosbagsBag(Bag):
+    """A rosbag2 sqlite3 bag (folder or ``.db3``), read with ``rosbags``."""
+
+    kind = "rosbag2 (sqlite3)"
+
+    def __init__(self, path: Path) -> None:
+        super().__init__(path)
+        from rosbags.highlevel import AnyReader
+
+        try:
+            self.reader = AnyReader([path], default_typestore=typestore())
+            self.reader.open()
+        except Exception as exc:  # noqa: BLE001 - rosbags raises many kinds
+            raise FuzzysegError(f"{path}: cannot read ROS 2 bag ({exc})") from None
+        for name, info in self.reader.topics.items():
+            self.topics[name] = info.msgtype
+            self.counts[name] = info.msgcount
+        if self.reader.message_count:
+            self.start_ns = self.reader.start_time
+            self.end_ns = self.reader.end_time - 1  # rosbags: end time is one past the last
+        self.store = self.reader.typestore
+
+    def read_raw(self, topics: set[str]) -> Iterator[tuple[str, int, bytes]]:
+        conns = [c for c in self.reader.connections if c.topic in topics]
+        try:
+            for conn, log_time, raw in self.reader.messages(connections=conns):
+                yield conn.topic, log_time, raw
+        except Exception as exc:  # noqa: BLE001
+            raise FuzzysegError(f"{self.path}: cannot read ROS 2 bag ({exc})") from None
+
+    def decode(self, raw: bytes, topic: str) -> object:
+        try:
+            return self.reader.deserialize(raw, self.topics[topic])
+        except Exception as exc:  # noqa: BLE001
+            raise FuzzysegError(
+                f"{self.path}: cannot decode a {self.topics[topic]} on {topic} ({exc})") from None
+
+    def close(self) -> None:
+        self.reader.close()
+
+
+def _bag_folder_files(path: Path) -> tuple[str, list[Path], str]:
+    from ruamel.yaml import YAML
+
+    try:
+        meta = YAML(typ="safe").load((path / "metadata.yaml").read_text(encoding="utf-8"))
+        info = meta["rosbag2_bagfile_information"]
+        storage = str(info.get("storage_identifier", ""))
+        files = [path / f for f in info.get("relative_file_paths", [])]
+        compression = str(info.get("compression_mode", "") or "")
+    except Exception as exc:  # noqa: BLE001 - YAML and key errors
+        raise FuzzysegError(f"{path}: metadata.yaml is not a rosbag2 description ({exc})") from None
+    return storage, files, compression
+
+
+def open_bag(path: str | Path) -> Bag:
+    path = Path(path)
+    if not path.exists():
+        raise FuzzysegError(f"{path}: no such file or folder")
+    if path.is_dir():
+        if not (path / "metadata.yaml").is_file():
+            raise FuzzysegError(f"{path}: a folder, but not a ROS 2 bag (no metadata.yaml)")
+        storage, files, compression = _bag_folder_files(path)
+        if storage == "mcap" and not compression and files:
+            missing = [f for f in files if not f.is_file()]
+            if missing:
+                raise FuzzysegError(f"{path}: bag file {missing[0].name} is missing")
+            return McapBag(path, files, kind="rosbag2 (mcap)")
+        return RosbagsBag(path)
+    if path.suffix == ".db3":
+        return RosbagsBag(path)
+    return McapBag(path, [path])
+
+
+def topic_list(bag: Bag) -> str:
+    return ", ".join(f"{t} ({bag.topics[t].rsplit('/', 1)[-1]})" for t in sorted(bag.topics))
+
+
+def check_type(bag: Bag, topic: str, allowed: tuple[str, ...]) -> None:
+    if bag.topics[topic] not in allowed:
+        raise FuzzysegError(f"{bag.path}: topic {topic} has type {bag.topics[topic]}, "
+                            f"expected {' or '.join(allowed)}")
