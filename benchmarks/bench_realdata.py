@@ -279,7 +279,7 @@ def run_intel_starts(log: Log, line_map: LineMap) -> list[dict]:
     same map and parameters: how much the full run's figures owe to where it starts."""
     import dataclasses
 
-    from fuzzyseg_cli.config import load_config
+    from fuzzyseg_cli.io.configfile import load_config
     from fuzzyseg_cli.localize import localize
     from fuzzyseg_cli.report.metrics import run_errors
 

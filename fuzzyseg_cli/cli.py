@@ -17,8 +17,8 @@ from pathlib import Path
 import click
 
 from . import __version__
-from .config import load_config
 from .errors import FuzzysegError
+from .io.configfile import load_config
 from .io.files import file_stem
 from .records import SENSORS
 
@@ -255,7 +255,7 @@ def map_cmd(log_path: str | None, poses: str, from_grid: str | None, sensors: st
     cfg = load_config(config_path, sets)
     reference = None
     if from_grid:
-        from .io.rosmap import load_ros_map
+        from .mapping import load_ros_map
         if log_path:
             raise FuzzysegError("give either LOG or --from-grid, not both")
         line_map = load_ros_map(from_grid)
@@ -325,7 +325,7 @@ def localize(log_path: str, map_path: str | None, sensors: str, out: str | None,
 
     log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame)
     if map_path:
-        from .io.rosmap import load_map
+        from .mapping import load_map
         line_map = load_map(map_path)
     elif log.line_map is not None:
         line_map = log.line_map
@@ -461,7 +461,7 @@ def import_carmen(file: str, out: str | None, map_path: str | None, quiet: bool)
 
     log = read_carmen(file)
     if map_path:
-        from .io.rosmap import load_map
+        from .mapping import load_map
         log.line_map = load_map(map_path)
     target = Path(out) if out else LOGS / f"{file_stem(file)}.mcap"
     write_log(target, log)

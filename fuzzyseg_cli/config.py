@@ -17,13 +17,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from .errors import FuzzysegError
-from .io.files import read_text
 
 
 @dataclass
@@ -366,17 +363,3 @@ def parse_set_options(items: tuple[str, ...] | list[str]) -> dict[str, dict[str,
             raise FuzzysegError(f"--set {item!r}: expected section.name=value")
         out.setdefault(section, {})[name] = value.strip()
     return out
-
-
-def load_config(path: str | Path | None = None, sets: tuple[str, ...] | list[str] = ()) -> Config:
-    """Defaults, then the TOML file at ``path`` (if any), then ``--set`` overrides."""
-    config = Config()
-    if path is not None:
-        try:
-            data = tomllib.loads(read_text(path, "config file"))
-        except tomllib.TOMLDecodeError as exc:
-            raise FuzzysegError(f"{path}: not valid TOML ({exc})") from None
-        config = apply_overrides(config, data)
-    if sets:
-        config = apply_overrides(config, parse_set_options(sets))
-    return config

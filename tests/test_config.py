@@ -2,8 +2,9 @@
 
 import pytest
 
-from fuzzyseg_cli.config import Config, apply_overrides, load_config
+from fuzzyseg_cli.config import Config, apply_overrides
 from fuzzyseg_cli.errors import FuzzysegError
+from fuzzyseg_cli.io.configfile import load_config
 
 
 def test_every_flat_parameter_round_trips_through_set():

@@ -162,9 +162,9 @@ def test_unsupported_log_is_one_line_error(tmp_path: Path, capsys: pytest.Captur
 def test_intel_localizes_within_the_issue_targets() -> None:
     """The Intel lab, library-level: map from the reference poses, then global localization
     from raw odometry with docs/configs/intel.toml, scored like `fuzzyseg report`."""
-    from fuzzyseg_cli.config import load_config
     from fuzzyseg_cli.fusion import build_global_map
     from fuzzyseg_cli.io.carmen import read_carmen
+    from fuzzyseg_cli.io.configfile import load_config
     from fuzzyseg_cli.localize import localize
     from fuzzyseg_cli.report.metrics import run_metrics
 

@@ -27,6 +27,7 @@ from mcap.writer import CompressionType, Writer
 from .. import __version__
 from ..errors import FuzzysegError
 from .atomic import atomic_path
+from .files import read_yaml
 from .messages import msgdef_text, typestore, typestore_from_definitions
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -402,15 +403,13 @@ class RosbagsBag(Bag):
 
 
 def _bag_folder_files(path: Path) -> tuple[str, list[Path], str]:
-    from ruamel.yaml import YAML
-
+    meta = read_yaml(path / "metadata.yaml", "rosbag2 metadata")
     try:
-        meta = YAML(typ="safe").load((path / "metadata.yaml").read_text(encoding="utf-8"))
         info = meta["rosbag2_bagfile_information"]
         storage = str(info.get("storage_identifier", ""))
         files = [path / f for f in info.get("relative_file_paths", [])]
         compression = str(info.get("compression_mode", "") or "")
-    except Exception as exc:  # noqa: BLE001 - YAML and key errors
+    except (KeyError, TypeError, AttributeError) as exc:
         raise FuzzysegError(f"{path}: metadata.yaml is not a rosbag2 description ({exc})") from None
     return storage, files, compression
 

@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from fuzzyseg_cli.errors import FuzzysegError
-from fuzzyseg_cli.io.rosmap import load_map, load_ros_map
+from fuzzyseg_cli.mapping import load_map, load_ros_map
 
 
 def _datasets() -> Path:
     env = os.environ.get("FUZZYSEG_DATASETS")
-    return Path(env) if env else Path(__file__).resolve().parents[2] / ".." / "shared" / "datasets"
+    return Path(env) if env else Path(__file__).resolve().parents[1] / ".." / "shared" / "datasets"
 
 
 OLIN = _datasets() / "maps" / "mac_1st_floor_final.yaml"
@@ -185,9 +185,21 @@ def test_load_map_dispatches_on_suffix(tmp_path):
         load_map(tmp_path / "m.txt")
 
 
+def test_block_style_yaml_reads_the_same_map(tmp_path):
+    """map YAML is YAML: a block-style origin list and comments read as the flow style does."""
+    yaml = write_map(tmp_path, room_image())
+    flow = load_ros_map(yaml)
+    text = yaml.read_text().replace("origin: [0.0, 0.0, 0.0]", "origin:\n  - 0\n  - 0.0  # x, y\n  - 0.0")
+    assert "- 0.0  # x, y" in text
+    yaml.write_text("# saved by map_saver\n" + text)
+    block = load_ros_map(yaml)
+    np.testing.assert_array_equal(flow.starts, block.starts)
+    np.testing.assert_array_equal(flow.ends, block.ends)
+
+
 @pytest.mark.parametrize("case, words", [
     ("no_image", "room.pgm: map image not found"),
-    ("bad_yaml", "room.yaml: unreadable YAML at line 1"),
+    ("bad_yaml", "room.yaml: unreadable YAML at line"),
     ("jpg", "unsupported image format '.jpg'"),
     ("truncated", "PGM image is truncated"),
     ("no_yaml", "missing.yaml: no such file"),
