@@ -43,9 +43,9 @@ def run_case(world: str, seed: int, sensors: str, duration: float) -> dict:
     run.name = f"{world}-seed{seed}-{sensors.replace(',', '+')}"
     rec = run_metrics(run)
     rec.update(world=world, seed=seed, sensors=sensors,
-               ms_global=float(run.run_info["ms_per_cycle_global"]),
-               ms_tracking=float(run.run_info["ms_per_cycle_tracking"]),
-               outliers=int(run.run_info.get("outliers", 0)))
+               ms_global=run.run_info.ms_per_cycle_global,
+               ms_tracking=run.run_info.ms_per_cycle_tracking,
+               outliers=run.run_info.outliers)
     return rec
 
 

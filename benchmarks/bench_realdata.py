@@ -34,8 +34,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from fuzzyseg_cli.io.linemap import LineMap
-    from fuzzyseg_cli.records import Log
+    from fuzzyseg_cli.linemap import LineMap
+    from fuzzyseg_cli.records import Log, RunInfo
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "docs" / "configs"
@@ -93,10 +93,10 @@ def _shown(args: list[str], data: Path, work: Path) -> str:
     return text
 
 
-def _timing(run_info: dict[str, str]) -> dict[str, float]:
-    cycles = int(run_info["cycles"])
-    cpu = float(run_info["cpu_s"])
-    duration = float(run_info["log_duration_s"])
+def _timing(run_info: RunInfo) -> dict[str, float]:
+    cycles = run_info.cycles
+    cpu = run_info.cpu_s
+    duration = run_info.log_duration_s
     return {"cycles": cycles, "cpu_s": cpu, "log_duration_s": duration,
             "ms_per_cycle": 1e3 * cpu / max(cycles, 1),
             "realtime_factor": duration / cpu if cpu > 0 else float("nan")}

@@ -51,7 +51,8 @@ def run_one(world: str, seed: int, duration: float) -> str:
     run = localize(log, log.line_map, cfg, ("laser", "sonar"))
     run.name = name
     out = LOGS / f"{name}.localized.mcap"
-    write_results(out, run, {**run.run_info, "source": f"{name}.mcap", "sensors": "laser,sonar"})
+    run.run_info.source = f"{name}.mcap"
+    write_results(out, run)
     return str(out)
 
 

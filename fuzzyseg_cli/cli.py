@@ -335,12 +335,13 @@ def localize(log_path: str, map_path: str | None, sensors: str, out: str | None,
     progress = Progress("localize", quiet or as_json)
     run = run_localization(log, line_map, cfg, use, progress=progress)
     progress.close()
-    write_results(target, run, {"source": str(log_path), "sensors": ",".join(use)})
+    run.run_info.source = str(log_path)
+    write_results(target, run)
     est = run.estimates
     conv = est.converged.nonzero()[0]
     t_conv = (est.stamps_ns[conv[0]] - log.start_ns) / 1e9 if len(conv) else None
     duration = (log.end_ns - log.start_ns) / 1e9
-    cpu = float(run.run_info.get("cpu_s", "nan"))
+    cpu = run.run_info.cpu_s
     summary = {"output": str(target), "cycles": len(est), "converged": bool(len(conv)),
                "convergence_time_s": t_conv, "cpu_s": cpu,
                "ms_per_cycle": 1000 * cpu / max(len(est), 1),

@@ -1,25 +1,34 @@
-"""The localization loop (SPEC §5): segments → local map → fuzzy grid → estimates.
+"""The localization loop (docs/method.md §5): readings → local map → fuzzy grid → estimates.
 
+A :class:`Localizer` is built from a map and the parameters; :meth:`Localizer.step` takes
+one cycle's :class:`Readings` and returns its :class:`~fuzzyseg_cli.grid.estimate.Estimate`.
 One cycle per laser scan (at ``grid.cycle_rate`` when the log has no scans):
 
-1. odometry at the cycle's stamp (``/odom`` interpolated); sonar readings up to it go into
-   the :class:`~fuzzyseg_cli.segments.sonar.SonarRing`;
-2. laser segments of the scan (``base_link``, placed in ``odom``) and the ring's new sonar
-   segments are inserted into the :class:`~fuzzyseg_cli.fusion.LocalMap`;
-3. once the robot has moved ``update_min_d`` or turned ``update_min_a_deg`` since the last
-   update (and at the first cycle), the grid is predicted by the odometry increment since
-   then and every local-map segment with new evidence is applied (product update);
-4. the estimate of the grid, composed with the odometry increment not yet applied.
+1. sonar readings up to the cycle's stamp go into the
+   :class:`~fuzzyseg_cli.segments.sonar.SonarRing`;
+2. once the robot has moved ``update_min_d`` or turned ``update_min_a_deg`` since the last
+   update (and at the first cycle): laser segments of the scan (``base_link``, placed in
+   ``odom``) and the ring's new sonar segments are inserted into the
+   :class:`~fuzzyseg_cli.fusion.LocalMap`; the grid is predicted by the odometry increment
+   since the last update and every local-map segment with new evidence is applied
+   (product update), strongest first;
+3. the estimate of the grid, composed with the odometry increment not yet applied.
 
 Between updates the grid does not change; the reported pose is the last estimate moved by
 the pending odometry increment, and its box is moved and grown by it.
+
+:func:`readings` turns a :class:`~fuzzyseg_cli.records.Log` into the cycles' readings;
+:meth:`Localizer.run` steps through a whole log with a :class:`RunRecorder` (timing, belief
+snapshots, the run record); :func:`localize` is both in one call.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections import deque
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -28,13 +37,30 @@ from .config import Config
 from .errors import FuzzysegError
 from .geometry import compose, relative, wrap_angle
 from .grid.belief import PossibilityGrid, active_window
-from .grid.estimate import estimate
+from .grid.estimate import Estimate, estimate
 from .grid.observe import Observer
 from .grid.predict import predict
 from .grid.update import moved_enough, update
 from .linemap import LineMap
-from .records import BeliefSnapshot, Estimates, FuzzySegments, LocalizationRun, Log, Sensor
-from .segments import SonarFeed, check_sensors, interpolate_odometry, scan_segments
+from .records import (
+    BeliefSnapshot,
+    Estimates,
+    FuzzySegments,
+    LaserScans,
+    LocalizationRun,
+    Log,
+    RunInfo,
+    Sensor,
+    SonarReadings,
+)
+from .segments import (
+    SonarBatch,
+    SonarFeed,
+    check_sensors,
+    interpolate_odometry,
+    scan_segments,
+    sonar_ring,
+)
 from .segments.fit import transform_segments
 
 
@@ -68,14 +94,15 @@ def clip_to_range(segs: FuzzySegments, radius: float) -> FuzzySegments:
 PENDING_LENGTH_ERROR = 0.05  # -, odometric length error per metre not yet in the grid
 
 
-def _moved_box(est: tuple, pending: np.ndarray) -> tuple:
-    """The estimate moved by the robot-frame increment ``pending`` not yet in the grid."""
-    pose, rel, conv, bx, by, bt = est
+def moved_estimate(est: Estimate, pending: np.ndarray) -> Estimate:
+    """``est`` moved by the robot-frame increment ``pending`` not yet in the grid; the box
+    moves with it and grows with the distance."""
     dist = math.hypot(pending[0], pending[1])
     if dist == 0.0 and pending[2] == 0.0:
         return est
-    moved = compose(pose, pending)
-    shift = moved[:2] - pose[:2]
+    moved = compose(est.pose, pending)
+    shift = moved[:2] - est.pose[:2]
+    bx, by, bt = est.box_x, est.box_y, est.box_theta
     half = 0.5 * (bt[1] - bt[0])
     # the heading interval swings the moved pose sideways; the length error is a share of
     # the distance
@@ -85,7 +112,210 @@ def _moved_box(est: tuple, pending: np.ndarray) -> tuple:
     if bt[1] - bt[0] < 2 * math.pi - 1e-9:
         lo = float(wrap_angle(bt[0] + pending[2]))
         bt = np.array([lo, lo + (bt[1] - bt[0])])
-    return moved, rel, conv, bx, by, bt
+    return Estimate(moved, est.reliability, est.converged, bx, by, bt)
+
+
+@dataclass
+class Readings:
+    """What the robot sensed in one cycle.
+
+    ``stamp_ns`` [ns]; ``odom`` (3,) the odometric pose (x, y, yaw) in ``odom`` at the stamp;
+    ``odometer`` [m] the odometric distance travelled so far; ``scan`` (B,) [m] the ranges
+    of this cycle's laser scan, or ``None``; ``sonar`` the sonar readings since the previous
+    cycle, or ``None``.
+    """
+
+    stamp_ns: int
+    odom: np.ndarray
+    odometer: float
+    scan: np.ndarray | None = None
+    sonar: SonarBatch | None = None
+
+
+def readings(log: Log, use_laser: bool, use_sonar: bool, cycle_rate: float
+             ) -> tuple[int, Iterator[Readings]]:
+    """``(number of cycles, the cycles' readings)`` of ``log``: one cycle per laser scan,
+    or every ``1 / cycle_rate`` s [Hz] over the log when it has no scans."""
+    if log.scans is not None and len(log.scans):
+        stamps = np.asarray(log.scans.stamps_ns, dtype=np.int64)
+    else:
+        step = int(round(1e9 / cycle_rate))
+        stamps = np.arange(log.start_ns, log.end_ns + 1, step, dtype=np.int64)
+    odom, odometer = interpolate_odometry(log.odom, stamps)
+    feed = SonarFeed(log) if use_sonar else None
+
+    def cycles() -> Iterator[Readings]:
+        for i, t in enumerate(stamps):
+            yield Readings(int(t), odom[i], float(odometer[i]),
+                           log.scans.ranges[i] if use_laser else None,
+                           feed.until(int(t)) if feed is not None else None)
+
+    return len(stamps), cycles()
+
+
+class Localizer:
+    """Global localization on the fuzzy possibility grid of ``line_map`` (frame ``map``),
+    from total ignorance.
+
+    ``laser`` and ``sonar`` describe the sensors whose readings :meth:`step` will get
+    (beam geometry and mount; transducer mounts and limits); ``None`` for a sensor not used.
+    """
+
+    def __init__(self, line_map: LineMap, config: Config, laser: LaserScans | None = None,
+                 sonar: SonarReadings | None = None) -> None:
+        if laser is None and sonar is None:
+            raise FuzzysegError("a localizer needs a laser or a sonar ring")
+        self.started = (time.perf_counter(), time.process_time())  # wall, CPU [s]
+        self.config = config
+        self.line_map = line_map
+        self.laser = laser
+        gcfg = config.grid
+        self.grid = PossibilityGrid.ignorance(line_map, gcfg)
+        self.observer = Observer(self.grid, line_map, gcfg,
+                                 laser_range=laser.range_max if laser is not None else None,
+                                 sonar_range=sonar.max_range if sonar is not None else None)
+        self.local_map = fusion.LocalMap(config.fusion)
+        self.ring = sonar_ring(sonar, config.sonar) if sonar is not None else None
+        self.updates = 0  # grid updates so far
+        self.outliers = 0  # observations the outlier gate rejected
+        self._recent: deque[bool] = deque(maxlen=gcfg.lost_window)  # rejected, of the last few
+        self._ref: np.ndarray | None = None  # odometric pose at the last grid update
+        self._estimate: Estimate | None = None  # the estimate at the last grid update
+        self._tracking = False  # a converged estimate has been reported
+
+    def step(self, r: Readings) -> Estimate:
+        """Take one cycle's readings; the estimate of the robot's pose in ``map`` now."""
+        gcfg = self.config.grid
+        if self.ring is not None and r.sonar is not None:
+            r.sonar.into(self.ring)
+        pending = np.zeros(3) if self._ref is None else relative(self._ref, r.odom)
+        if self._ref is None or moved_enough(pending, gcfg):
+            # Like AMCL, readings are processed only once the robot has moved or turned
+            # enough: a standing robot adds no independent evidence, and skipping the scans
+            # in between halves the work at walking speed.
+            self._insert_segments(r)
+            if self._ref is not None:
+                predict(self.grid, pending, gcfg, self._window())
+            self._apply_observations(r.odom)
+            # once a fix has been reported, the previous estimate moved by the odometry
+            # breaks the ties of a plateau (grid/estimate.py, "Tracking")
+            prior = compose(self._estimate.pose, pending) if self._tracking else None
+            self._ref = r.odom.copy()
+            pending = np.zeros(3)
+            est = estimate(self.grid, gcfg, prior)
+            self.updates += 1
+            if self.updates < gcfg.min_updates:  # one view of a building is not a fix yet
+                est = Estimate(est.pose, est.reliability, False, est.box_x, est.box_y,
+                               est.box_theta)
+            self._tracking = self._tracking or est.converged
+            self._estimate = est
+        return moved_estimate(self._estimate, pending)
+
+    def _window(self) -> tuple[int, int, int, int]:
+        gcfg = self.config.grid
+        return active_window(self.grid, gcfg.window_threshold, gcfg.window_margin)
+
+    def _insert_segments(self, r: Readings) -> None:
+        """This cycle's laser segments and the ring's new sonar segments into the local map."""
+        parts: list[FuzzySegments] = []
+        if self.laser is not None and r.scan is not None:
+            parts.append(transform_segments(
+                scan_segments(r.scan, self.laser, self.config.laser, r.stamp_ns), r.odom))
+        if self.ring is not None:
+            parts.append(self.ring.extract(r.odometer))
+        self.local_map.insert(FuzzySegments.concat(parts), r.odometer)
+
+    def _apply_observations(self, odom_pose: np.ndarray) -> None:
+        """Every local-map segment with new evidence, seen from ``odom_pose``, applied to
+        the grid (the product update), strongest first."""
+        gcfg = self.config.grid
+        obs = self.local_map.observations(odom_pose)
+        # short sonar segments are mostly echoes off corners and door edges
+        obs = obs.select((obs.source != Sensor.SONAR) | (obs.lengths >= gcfg.sonar_min_length))
+        obs = clip_to_range(obs, gcfg.observation_range)
+        if gcfg.strongest_first:
+            obs = obs.select(np.argsort(-obs.k, kind="stable"))
+        for j in range(len(obs)):
+            window = self._window()
+            _, applied = update(self.grid, self.observer.model(obs, j, window, self.grid), gcfg,
+                                window, gate=sum(self._recent) < gcfg.lost_after)
+            self.outliers += not applied
+            self._recent.append(not applied)
+
+    def run(self, log: Log, sensors: tuple[str, ...],
+            progress: Callable[[int, int], None] | None = None) -> LocalizationRun:
+        """Step through every cycle of ``log``; the run with its :class:`RunInfo`."""
+        n, cycles = readings(log, self.laser is not None, self.ring is not None,
+                             self.config.grid.cycle_rate)
+        recorder = RunRecorder(n, self.config.grid.snapshot_period, self.started)
+        for i, r in enumerate(cycles):
+            recorder.begin()
+            recorder.record(r.stamp_ns, self.step(r), self.grid)
+            if progress is not None:
+                progress(i + 1, n)
+        info = recorder.info(self.config, sensors, log.start_ns, log.end_ns)
+        info.updates, info.outliers = self.updates, self.outliers
+        name = log.metadata.get("fuzzyseg.sim", {}).get("world", "localization")
+        return LocalizationRun(name, recorder.estimates(), log.ground_truth,
+                               self.line_map, recorder.beliefs, info)
+
+
+class RunRecorder:
+    """Collects a run's estimates, CPU time per cycle and belief snapshots (at most one per
+    ``snapshot_period`` [s]); the run's wall and CPU time count from ``started``."""
+
+    def __init__(self, cycles: int, snapshot_period: float,
+                 started: tuple[float, float] | None = None) -> None:
+        self.stamps = np.zeros(cycles, dtype=np.int64)
+        self.poses = np.zeros((cycles, 3))
+        self.reliability = np.zeros(cycles)
+        self.converged = np.zeros(cycles, dtype=bool)
+        self.box_x, self.box_y, self.box_t = (np.zeros((cycles, 2)) for _ in range(3))
+        self.cycle_cpu = np.zeros(cycles)
+        self.beliefs: list[BeliefSnapshot] = []
+        self.snapshot_period = snapshot_period
+        self._n = 0
+        self._last_snap: int | None = None
+        self._c0 = 0.0
+        self._wall0, self._cpu0 = started or (time.perf_counter(), time.process_time())
+
+    def begin(self) -> None:
+        """A cycle starts (its CPU time is counted from here)."""
+        self._c0 = time.process_time()
+
+    def record(self, stamp_ns: int, est: Estimate, grid: PossibilityGrid) -> None:
+        """The cycle's estimate; a belief snapshot when one is due."""
+        i = self._n
+        self.stamps[i] = stamp_ns
+        self.poses[i], self.reliability[i], self.converged[i] = est.pose, est.reliability, \
+            est.converged
+        self.box_x[i], self.box_y[i], self.box_t[i] = est.box_x, est.box_y, est.box_theta
+        if self._last_snap is None or stamp_ns - self._last_snap >= self.snapshot_period * 1e9:
+            self.beliefs.append(BeliefSnapshot(stamp_ns, grid.height.copy(), grid.cell_size,
+                                               grid.origin))
+            self._last_snap = stamp_ns
+        self.cycle_cpu[i] = time.process_time() - self._c0
+        self._n += 1
+
+    def estimates(self) -> Estimates:
+        n = self._n
+        return Estimates(self.stamps[:n], self.poses[:n], self.reliability[:n],
+                         self.converged[:n], self.box_x[:n], self.box_y[:n], self.box_t[:n])
+
+    def info(self, config: Config, sensors: tuple[str, ...], start_ns: int, end_ns: int
+             ) -> RunInfo:
+        """The run record: counts, times, the log's span, the parameters in force."""
+        n = self._n
+        conv = self.converged[:n]
+        first = int(np.argmax(conv)) if conv.any() else n
+        cpu = self.cycle_cpu[:n]
+        return RunInfo(
+            cycles=n, cpu_s=time.process_time() - self._cpu0,
+            wall_s=time.perf_counter() - self._wall0, log_start_ns=start_ns, log_end_ns=end_ns,
+            log_duration_s=(end_ns - start_ns) * 1e-9, sensors=tuple(sensors),
+            ms_per_cycle_global=1e3 * cpu[:first].mean() if first > 0 else math.nan,
+            ms_per_cycle_tracking=1e3 * cpu[first:].mean() if first < n else math.nan,
+            config={k: str(v) for k, v in config.flat().items()})
 
 
 def localize(log: Log, line_map: LineMap, config: Config,
@@ -94,111 +324,14 @@ def localize(log: Log, line_map: LineMap, config: Config,
     """Global localization of ``log`` in ``line_map`` (frame ``map``) from total ignorance.
 
     ``sensors``: any of ``"laser"``, ``"sonar"``. Returns one :class:`Estimates` row per
-    cycle, a :class:`BeliefSnapshot` at most every ``grid.snapshot_period`` s, and
-    ``run_info`` (``cycles``, ``cpu_s``, ``wall_s``, ``log_start_ns``, ``log_end_ns``,
-    ``log_duration_s``, ms per cycle in the global and tracking phases, the config).
+    cycle, a :class:`BeliefSnapshot` at most every ``grid.snapshot_period`` s, and the
+    :class:`RunInfo`. ``progress`` is called as ``progress(done, total)``.
     """
     sensors = check_sensors(sensors)
-    gcfg = config.grid
     use_laser = "laser" in sensors and log.scans is not None and len(log.scans) > 0
     use_sonar = "sonar" in sensors and log.sonar is not None and len(log.sonar) > 0
     if not (use_laser or use_sonar):
         raise FuzzysegError(f"log has no readings of the sensors {', '.join(sensors)}")
-    wall0, cpu0 = time.perf_counter(), time.process_time()
-    start_ns, end_ns = log.start_ns, log.end_ns
-    if log.scans is not None and len(log.scans):
-        stamps = np.asarray(log.scans.stamps_ns, dtype=np.int64)
-    else:
-        step = int(round(1e9 / gcfg.cycle_rate))
-        stamps = np.arange(start_ns, end_ns + 1, step, dtype=np.int64)
-    n = len(stamps)
-    odom, odometer = interpolate_odometry(log.odom, stamps)
-
-    grid = PossibilityGrid.ignorance(line_map, gcfg)
-    observer = Observer(grid, line_map, gcfg,
-                        laser_range=log.scans.range_max if use_laser else None,
-                        sonar_range=log.sonar.max_range if use_sonar else None)
-    local_map = fusion.LocalMap(config.fusion)
-    sonar = SonarFeed(log, config.sonar) if use_sonar else None
-
-    poses = np.zeros((n, 3))
-    rel = np.zeros(n)
-    conv = np.zeros(n, dtype=bool)
-    box_x, box_y, box_t = np.zeros((n, 2)), np.zeros((n, 2)), np.zeros((n, 2))
-    beliefs: list[BeliefSnapshot] = []
-    last_snap = None
-    ref = None  # odometric pose at the last grid update
-    est = None
-    cycle_cpu = np.zeros(n)
-    updates = 0
-    rejected = 0
-    recent: list[bool] = []  # whether each of the last observations was rejected
-    tracking = False  # a converged estimate has been reported
-    for i in range(n):
-        c0 = time.process_time()
-        t = int(stamps[i])
-        pose_o = odom[i]
-        if sonar is not None:
-            sonar.feed(t)
-        pending = np.zeros(3) if ref is None else relative(ref, pose_o)
-        if ref is None or moved_enough(pending, gcfg):
-            # Like AMCL, readings are processed only once the robot has moved or turned
-            # enough: a standing robot adds no independent evidence, and skipping the scans
-            # in between halves the work at walking speed.
-            parts: list[FuzzySegments] = []
-            if use_laser:
-                parts.append(transform_segments(scan_segments(log.scans, i, config.laser),
-                                                pose_o))
-            if sonar is not None:
-                parts.append(sonar.extract(float(odometer[i])))
-            local_map.insert(FuzzySegments.concat(parts), float(odometer[i]))
-            if ref is not None:
-                window = active_window(grid, gcfg.window_threshold, gcfg.window_margin)
-                grid = predict(grid, pending, gcfg, window)
-            obs = local_map.observations(pose_o)
-            # short sonar segments are mostly echoes off corners and door edges
-            obs = obs.select((obs.source != Sensor.SONAR) | (obs.lengths >= gcfg.sonar_min_length))
-            obs = clip_to_range(obs, gcfg.observation_range)
-            if gcfg.strongest_first:
-                obs = obs.select(np.argsort(-obs.k, kind="stable"))
-            for j in range(len(obs)):
-                window = active_window(grid, gcfg.window_threshold, gcfg.window_margin)
-                _, applied = update(grid, observer.model(obs, j, window, grid), gcfg, window,
-                                    gate=sum(recent) < gcfg.lost_after)
-                rejected += not applied
-                recent.append(not applied)
-                if len(recent) > gcfg.lost_window:
-                    recent.pop(0)
-            # once a fix has been reported, the previous estimate moved by the odometry
-            # breaks the ties of a plateau (grid/estimate.py, "Tracking")
-            prior = compose(est[0], pending) if tracking else None
-            ref = pose_o.copy()
-            pending = np.zeros(3)
-            est = estimate(grid, gcfg, prior)
-            updates += 1
-            if updates < gcfg.min_updates:  # one view of a building is not a fix yet
-                est = (est[0], est[1], False, *est[3:])
-            tracking = tracking or est[2]
-        out = _moved_box(est, pending)
-        poses[i], rel[i], conv[i], box_x[i], box_y[i], box_t[i] = out
-        if last_snap is None or t - last_snap >= gcfg.snapshot_period * 1e9:
-            beliefs.append(BeliefSnapshot(t, grid.height.copy(), grid.cell_size, grid.origin))
-            last_snap = t
-        cycle_cpu[i] = time.process_time() - c0
-        if progress is not None:
-            progress(i + 1, n)
-    cpu_s = time.process_time() - cpu0
-    wall_s = time.perf_counter() - wall0
-    first = int(np.argmax(conv)) if conv.any() else n
-    info = {f"config.{k}": v for k, v in config.flat().items()}
-    info.update({
-        "cycles": str(n), "updates": str(updates), "outliers": str(rejected),
-        "cpu_s": f"{cpu_s:.3f}",
-        "wall_s": f"{wall_s:.3f}", "log_start_ns": str(start_ns), "log_end_ns": str(end_ns),
-        "log_duration_s": f"{(end_ns - start_ns) * 1e-9:.3f}", "sensors": ",".join(sensors),
-        "ms_per_cycle_global": f"{1e3 * cycle_cpu[:first].mean():.3f}" if first > 0 else "nan",
-        "ms_per_cycle_tracking": f"{1e3 * cycle_cpu[first:].mean():.3f}" if first < n else "nan",
-    })
-    estimates = Estimates(stamps, poses, rel, conv, box_x, box_y, box_t)
-    name = log.metadata.get("fuzzyseg.sim", {}).get("world", "localization")
-    return LocalizationRun(name, estimates, log.ground_truth, line_map, beliefs, info)
+    localizer = Localizer(line_map, config, log.scans if use_laser else None,
+                          log.sonar if use_sonar else None)
+    return localizer.run(log, sensors, progress)

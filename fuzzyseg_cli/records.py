@@ -214,6 +214,86 @@ class BeliefSnapshot:
     origin: tuple[float, float]
 
 
+def _number(text: str | None, kind: type) -> float | int | None:
+    if text is None:
+        return None
+    try:
+        return kind(text)
+    except ValueError:
+        return None
+
+
+@dataclass
+class RunInfo:
+    """What a localization run records about itself (MCAP metadata ``fuzzyseg.run``).
+
+    Counts of ``cycles``, grid ``updates`` and rejected observations (``outliers``); CPU and
+    wall time [s] of the loop; the log's first and last stamps [ns] and duration [s]; the
+    sensors used; mean CPU per cycle [ms] before the first converged cycle (global) and
+    from it on (tracking), NaN when there is none; the input's path (``source``); the
+    parameters in force (``config``: ``section.name`` → value, as ``fuzzyseg params``
+    prints them). ``None`` is "not recorded". ``extra`` keeps any other keys of a file.
+    Values become strings only in :meth:`to_metadata` (MCAP metadata holds strings).
+    """
+
+    cycles: int | None = None
+    updates: int | None = None
+    outliers: int | None = None
+    cpu_s: float | None = None
+    wall_s: float | None = None
+    log_start_ns: int | None = None
+    log_end_ns: int | None = None
+    log_duration_s: float | None = None
+    sensors: tuple[str, ...] = ()
+    ms_per_cycle_global: float | None = None
+    ms_per_cycle_tracking: float | None = None
+    source: str | None = None
+    config: dict[str, str] = field(default_factory=dict)
+    extra: dict[str, str] = field(default_factory=dict)
+
+    _INTS = ("cycles", "updates", "outliers", "log_start_ns", "log_end_ns")
+    _FLOATS = ("cpu_s", "wall_s", "log_duration_s", "ms_per_cycle_global",
+               "ms_per_cycle_tracking")
+    _ORDER = ("cycles", "updates", "outliers", "cpu_s", "wall_s", "log_start_ns", "log_end_ns",
+              "log_duration_s", "sensors", "ms_per_cycle_global", "ms_per_cycle_tracking",
+              "source")
+
+    def to_metadata(self) -> dict[str, str]:
+        """The string dictionary written as ``fuzzyseg.run`` (docs/formats.md)."""
+        out = {f"config.{k}": str(v) for k, v in self.config.items()}
+        for name in self._ORDER:
+            value = getattr(self, name)
+            if value is None or (name == "sensors" and not value):
+                continue
+            if name == "sensors":
+                out[name] = ",".join(value)
+            elif name in self._FLOATS:
+                out[name] = f"{value:.3f}"
+            else:
+                out[name] = str(value)
+        out.update(self.extra)
+        return out
+
+    @classmethod
+    def from_metadata(cls, values: dict[str, str]) -> RunInfo:
+        """Parse :meth:`to_metadata`'s dictionary; unreadable numbers become ``None``."""
+        info = cls()
+        for key, text in values.items():
+            if key.startswith("config."):
+                info.config[key[len("config."):]] = text
+            elif key in cls._INTS:
+                setattr(info, key, _number(text, int))
+            elif key in cls._FLOATS:
+                setattr(info, key, _number(text, float))
+            elif key == "sensors":
+                info.sensors = tuple(s for s in text.split(",") if s)
+            elif key == "source":
+                info.source = text
+            else:
+                info.extra[key] = text
+        return info
+
+
 @dataclass
 class LocalizationRun:
     """What ``fuzzyseg localize`` writes and ``fuzzyseg report`` reads."""
@@ -223,4 +303,4 @@ class LocalizationRun:
     ground_truth: PoseTrack | None
     line_map: LineMap | None
     beliefs: list[BeliefSnapshot] = field(default_factory=list)
-    run_info: dict[str, str] = field(default_factory=dict)
+    run_info: RunInfo = field(default_factory=RunInfo)

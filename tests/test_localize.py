@@ -36,8 +36,8 @@ def test_short_office_run_converges_near_the_truth(office_log) -> None:
     err = np.hypot(e.poses[:, 0] - np.interp(t, tg, gt.poses[:, 0]),
                    e.poses[:, 1] - np.interp(t, tg, gt.poses[:, 1]))
     assert np.median(err[first:]) < 0.15
-    assert int(run.run_info["cycles"]) == len(e)
-    assert float(run.run_info["cpu_s"]) > 0
+    assert run.run_info.cycles == len(e)
+    assert run.run_info.cpu_s > 0
     assert run.beliefs and run.beliefs[0].heights.shape[0] > 10
 
 

@@ -189,7 +189,8 @@ def test_block_style_yaml_reads_the_same_map(tmp_path):
     """map YAML is YAML: a block-style origin list and comments read as the flow style does."""
     yaml = write_map(tmp_path, room_image())
     flow = load_ros_map(yaml)
-    text = yaml.read_text().replace("origin: [0.0, 0.0, 0.0]", "origin:\n  - 0\n  - 0.0  # x, y\n  - 0.0")
+    block_origin = "origin:\n  - 0\n  - 0.0  # x, y\n  - 0.0"
+    text = yaml.read_text().replace("origin: [0.0, 0.0, 0.0]", block_origin)
     assert "- 0.0  # x, y" in text
     yaml.write_text("# saved by map_saver\n" + text)
     block = load_ros_map(yaml)

@@ -56,7 +56,7 @@ def test_olin_bag_localizes_end_to_end(olin_runs: dict, form: str) -> None:
     assert len(est) == 357  # one cycle per /scan message
     assert est.converged.any()
     first = int(np.argmax(est.converged))
-    t_conv = (est.stamps_ns[first] - int(run.run_info["log_start_ns"])) / 1e9
+    t_conv = (est.stamps_ns[first] - run.run_info.log_start_ns) / 1e9
     assert t_conv < 20.0
     # the robot drives ~8 m: the estimate must move with it after convergence
     path = np.hypot(*np.diff(est.poses[first:, :2], axis=0).T).sum()

@@ -1,10 +1,10 @@
 """The 2½-D fuzzy possibility grid (SPEC §5): belief, predict, observe, update, estimate."""
 
 from .belief import PossibilityGrid
-from .estimate import estimate
+from .estimate import Estimate, estimate
 from .observe import Observer, SensorModel
 from .predict import predict
 from .update import moved_enough, update
 
-__all__ = ["PossibilityGrid", "Observer", "SensorModel", "estimate", "predict", "update",
-           "moved_enough"]
+__all__ = ["PossibilityGrid", "Observer", "SensorModel", "Estimate", "estimate", "predict",
+           "update", "moved_enough"]

@@ -29,6 +29,7 @@ Never changes the belief.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
@@ -38,6 +39,23 @@ from ..geometry import wrap_angle
 from .belief import FULL, PossibilityGrid
 
 _BINS = 720  # heading bins of the box's interval (0.5°)
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """The defuzzified belief at one cycle, in ``map``.
+
+    ``pose`` (3,) (x [m], y [m], θ [rad]); ``reliability`` in [0, 1]; ``converged``;
+    the uncertainty box ``box_x``, ``box_y`` (2,) [m] and ``box_theta`` (2,) [rad] (a
+    heading interval ``[lo, hi]`` may wrap across ±π; ``hi − lo = 2π`` means any heading).
+    """
+
+    pose: np.ndarray
+    reliability: float
+    converged: bool
+    box_x: np.ndarray
+    box_y: np.ndarray
+    box_theta: np.ndarray
 
 
 def heading_interval(centres: np.ndarray, half_widths: np.ndarray) -> tuple[float, float]:
@@ -126,8 +144,8 @@ def _tracked(grid: PossibilityGrid, top: np.ndarray, prior: np.ndarray, radius: 
 
 
 def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None = None
-             ) -> tuple[np.ndarray, float, bool, np.ndarray, np.ndarray, np.ndarray]:
-    """``(pose (3,), reliability, converged, box_x, box_y, box_theta (2,) each)`` in ``map``.
+             ) -> Estimate:
+    """The :class:`Estimate` of ``grid`` (frame ``map``).
 
     ``prior`` (3,): the previous estimate moved by odometry, for tracking (module docstring).
     """
@@ -182,5 +200,5 @@ def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None
         tracked = _tracked(grid, top, np.asarray(prior, float), config.track_radius)
         if tracked is not None:
             x, y, theta = tracked
-    return (np.array([x, y, theta]), float(min(reliability, 1.0)), converged, box_x, box_y,
-            np.array(box_t, float))
+    return Estimate(np.array([x, y, theta]), float(min(reliability, 1.0)), converged, box_x,
+                    box_y, np.array(box_t, float))

@@ -130,10 +130,11 @@ def _widen(k, s, add_k, add_s):  # noqa: ANN001, ANN202
 
 
 def predict(grid: PossibilityGrid, delta: np.ndarray, config: GridConfig,
-            window: tuple[int, int, int, int] | None = None) -> PossibilityGrid:
-    """The belief after the robot-frame odometry increment ``delta`` = (Δx [m], Δy [m], Δθ [rad]).
+            window: tuple[int, int, int, int] | None = None) -> None:
+    """Move the belief, in place, by the robot-frame odometry increment ``delta`` = (Δx [m],
+    Δy [m], Δθ [rad]).
 
-    Returns a new grid. Where two moved hypotheses with disjoint headings land in one cell,
+    Where two moved hypotheses with disjoint headings land in one cell,
     the lower one's height becomes that cell's bias (the union never rules a heading out).
     The position blur ``blur_min + blur_per_m·distance`` is owed until it adds up to whole
     cells, then applied as a dilation of that many cells, so that frequent small updates
@@ -162,4 +163,5 @@ def predict(grid: PossibilityGrid, delta: np.ndarray, config: GridConfig,
     base = math.radians(config.heading_blur_min_deg) + math.radians(config.heading_per_m_deg) * dist
     _widen(k, s, config.heading_core_per_rad * turn + base,
            config.heading_support_per_rad * turn + base)
-    return PossibilityGrid(cs, grid.origin, h, c, k, s, bias, ox, oy, debt)
+    grid.height, grid.heading, grid.core, grid.support, grid.bias = h, c, k, s, bias
+    grid.offset_x, grid.offset_y, grid.blur_debt = ox, oy, debt

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import FuzzysegError
 from ..linemap import LineMap
-from ..records import BeliefSnapshot, Estimates, LocalizationRun
+from ..records import BeliefSnapshot, Estimates, LocalizationRun, RunInfo
 from .cdr import header_msg, pose_msg, ros_time, stamp_of
 from .container import McapOut, check_type, open_bag, topic_list, write_mcap
 from .files import file_stem
@@ -47,12 +47,12 @@ def _covariance(est: Estimates, i: int) -> np.ndarray:
     return cov
 
 
-def write_results(path: str | Path, run: LocalizationRun, metadata: dict[str, str]) -> None:
+def write_results(path: str | Path, run: LocalizationRun) -> None:
     """Write a localization run as MCAP (CONTRACT "Localization results"), atomically.
 
     ``/estimate`` and ``/localization`` one per cycle (frame ``map``), ``/belief`` from
     ``run.beliefs`` (heights x 100 as int8), ``/ground_truth`` when present, attachment
-    ``map.json``, metadata ``fuzzyseg.run`` = ``run.run_info`` updated with ``metadata``.
+    ``map.json``, metadata ``fuzzyseg.run`` = ``run.run_info``.
     """
     est = run.estimates
 
@@ -84,10 +84,8 @@ def write_results(path: str | Path, run: LocalizationRun, metadata: dict[str, st
             add_track(out, "/ground_truth", run.ground_truth)
 
     attachments = {} if run.line_map is None else {MAP_ATTACHMENT: run.line_map.to_json().encode()}
-    info = {**{str(k): str(v) for k, v in run.run_info.items()},
-            **{str(k): str(v) for k, v in metadata.items()}}
     start = int(est.stamps_ns[0]) if len(est) else 0
-    write_mcap(path, fill, attachments, {RUN_METADATA: info}, start)
+    write_mcap(path, fill, attachments, {RUN_METADATA: run.run_info.to_metadata()}, start)
 
 
 def read_results(path: str | Path) -> LocalizationRun:
@@ -140,4 +138,5 @@ def read_results(path: str | Path) -> LocalizationRun:
     beliefs.sort(key=lambda b: b.stamp_ns)
     name = file_stem(path)
     ground_truth = gt.track("map", "base_link") if gt is not None and gt.stamps else None
-    return LocalizationRun(name, est, ground_truth, line_map, beliefs, dict(run_info))
+    return LocalizationRun(name, est, ground_truth, line_map, beliefs,
+                           RunInfo.from_metadata(run_info))

@@ -6,10 +6,10 @@ I/O; only :func:`read_tum` and :func:`write_tum` touch files.
 
 Conventions of :func:`run_metrics` (the CONTRACT "Reports" run record):
 
-* **Log start** is ``run.run_info["log_start_ns"]`` when the localizer recorded it, else the
+* **Log start** is ``run.run_info.log_start_ns`` when the localizer recorded it, else the
   stamp of the first estimate. ``convergence_time_s`` counts from there.
-* **Log duration** is the ``log_duration_s`` argument, else ``run_info["log_duration_s"]``,
-  else ``run_info["log_end_ns"] - log start``, else the span of the estimates' stamps.
+* **Log duration** is the ``log_duration_s`` argument, else ``run_info.log_duration_s``,
+  else ``run_info.log_end_ns - log start``, else the span of the estimates' stamps.
 * **Evaluated cycles** are all cycles from the first converged one to the end, whether or
   not they are still converged, at which ground truth (linearly interpolated to the
   estimate's stamp) exists.
@@ -192,25 +192,14 @@ def rpe(est: np.ndarray, ref: np.ndarray, stamps_ns: np.ndarray, delta_s: float 
             "pairs": int(len(err))}
 
 
-def _info_float(info: dict[str, str], key: str) -> float | None:
-    value = info.get(key)
-    if value is None or str(value).strip() == "":
-        return None
-    try:
-        v = float(value)
-    except ValueError:
-        return None
-    return v if math.isfinite(v) else None
+def _finite(value: float | None) -> float | None:
+    return float(value) if value is not None and math.isfinite(value) else None
 
 
 def log_start_ns(run: LocalizationRun) -> int:
-    """The log's start [ns]: ``run_info["log_start_ns"]`` if recorded, else the first estimate."""
-    v = run.run_info.get("log_start_ns")
-    if v is not None:
-        try:
-            return int(v)
-        except ValueError:
-            pass
+    """The log's start [ns]: ``run_info.log_start_ns`` if recorded, else the first estimate."""
+    if run.run_info.log_start_ns is not None:
+        return int(run.run_info.log_start_ns)
     st = run.estimates.stamps_ns
     return int(st[0]) if len(st) else 0
 
@@ -218,10 +207,10 @@ def log_start_ns(run: LocalizationRun) -> int:
 def _log_duration(run: LocalizationRun, given: float | None) -> float | None:
     if given is not None:
         return float(given)
-    v = _info_float(run.run_info, "log_duration_s")
+    v = _finite(run.run_info.log_duration_s)
     if v is not None:
         return v
-    end = _info_float(run.run_info, "log_end_ns")
+    end = _finite(run.run_info.log_end_ns)
     if end is not None:
         return (end - log_start_ns(run)) / 1e9
     st = run.estimates.stamps_ns
@@ -288,8 +277,8 @@ def run_metrics(run: LocalizationRun, log_duration_s: float | None = None) -> di
             ate_rmse = ate(poses[sel], err["truth"][sel])["rmse_m"]
             r = rpe(poses[first:], err["truth"][first:], est.stamps_ns[first:], RPE_DELTA_S)
             rpe_t, rpe_r = r["trans_rmse_m"], r["rot_rmse_deg"]
-    cycles = _info_float(run.run_info, "cycles")
-    cpu_s = _info_float(run.run_info, "cpu_s")
+    cycles = _finite(run.run_info.cycles)
+    cpu_s = _finite(run.run_info.cpu_s)
     duration = _log_duration(run, log_duration_s)
     rtf = duration / cpu_s if duration is not None and cpu_s is not None and cpu_s > 0 else None
     return {

@@ -2,20 +2,21 @@
 
 ``fit.py`` holds :class:`FuzzySegments`, the eigenvector fit and the uncertainty
 trapezoids; ``laser.py`` and ``sonar.py`` the two extractors. :func:`scan_segments` and
-:class:`SonarFeed` feed them from a :class:`records.Log` one cycle at a time (the
-localizer uses them so); :func:`segments_from_log` runs both over a whole log.
+:class:`SonarFeed` feed them one cycle at a time (the localizer uses them so);
+:func:`segments_from_log` runs both over a whole log.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
 from .. import geometry
 from ..config import Config, LaserSegmentConfig, SonarSegmentConfig
 from ..errors import FuzzysegError
-from ..records import SENSORS, FuzzySegments, LaserScans, Log, PoseTrack
+from ..records import SENSORS, FuzzySegments, LaserScans, Log, PoseTrack, SonarReadings
 from .fit import transform_segments
 from .laser import extract_laser_segments
 from .sonar import SonarRing
@@ -33,7 +34,7 @@ def interpolate_odometry(odom: PoseTrack, stamps_ns: np.ndarray) -> tuple[np.nda
     return poses, travelled
 
 
-def check_sensors(sensors: tuple[str, ...]) -> tuple[str, ...]:
+def check_sensors(sensors: tuple[str, ...] | list[str]) -> tuple[str, ...]:
     """``sensors`` as a tuple, or a one-line error naming the unknown ones."""
     sensors = tuple(sensors)
     unknown = [s for s in sensors if s not in SENSORS]
@@ -43,43 +44,64 @@ def check_sensors(sensors: tuple[str, ...]) -> tuple[str, ...]:
     return sensors
 
 
-def scan_segments(scans: LaserScans, i: int, config: LaserSegmentConfig) -> FuzzySegments:
-    """Fuzzy segments of scan ``i`` in ``base_link``; readings at or outside
+def scan_segments(ranges: np.ndarray, scans: LaserScans, config: LaserSegmentConfig,
+                  stamp_ns: int) -> FuzzySegments:
+    """Fuzzy segments in ``base_link`` of one scan's ``ranges`` (B,) [m], taken by the laser
+    that ``scans`` describes (beam angles, mount, limits). Readings at or outside
     (``range_min``, ``range_max``) are no returns."""
-    r = np.asarray(scans.ranges[i], dtype=float)
+    r = np.asarray(ranges, dtype=float)
     r = np.where((r > scans.range_min) & (r < scans.range_max), r, np.nan)
     return extract_laser_segments(r, scans.angles, np.asarray(scans.mount, dtype=float),
-                                  config, int(scans.stamps_ns[i]))
+                                  config, int(stamp_ns))
+
+
+@dataclass
+class SonarBatch:
+    """Consecutive sonar readings in time order, each with the odometric robot pose at its
+    stamp: ``stamps_ns`` (m,), ``sensor`` (m,), ``ranges`` (m,) [m], ``odom_poses`` (m, 3)
+    in ``odom``, ``travelled`` (m,) [m] odometric distance so far."""
+
+    stamps_ns: np.ndarray
+    sensor: np.ndarray
+    ranges: np.ndarray
+    odom_poses: np.ndarray
+    travelled: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.stamps_ns)
+
+    def into(self, ring: SonarRing) -> None:
+        """Add every reading to ``ring`` in order."""
+        for j in range(len(self)):
+            ring.add(int(self.stamps_ns[j]), int(self.sensor[j]), float(self.ranges[j]),
+                     self.odom_poses[j], float(self.travelled[j]))
 
 
 class SonarFeed:
-    """A log's sonar readings fed in time order into a :class:`SonarRing` (frame ``odom``,
-    each reading placed with the odometric pose interpolated at its stamp)."""
+    """A log's sonar readings handed out in time order, each placed with the odometric pose
+    interpolated at its stamp (frame ``odom``)."""
 
-    def __init__(self, log: Log, config: SonarSegmentConfig) -> None:
+    def __init__(self, log: Log) -> None:
         son = log.sonar
         order = np.argsort(son.stamps_ns, kind="stable")
         self._stamps = np.asarray(son.stamps_ns, dtype=np.int64)[order]
         self._sensor = np.asarray(son.sensor, dtype=np.int64)[order]
         self._range = np.asarray(son.ranges, dtype=float)[order]
         self._pose, self._travelled = interpolate_odometry(log.odom, self._stamps)
-        self._min_range = float(son.min_range)
         self._next = 0
-        self.ring = SonarRing(son.mounts, son.max_range, config)
 
-    def feed(self, stamp_ns: int) -> None:
-        """Add every reading stamped up to ``stamp_ns`` not added yet (blanked readings,
-        at or below the minimum range, carry no echo and are skipped)."""
-        upto = int(np.searchsorted(self._stamps, stamp_ns, side="right"))
-        for j in range(self._next, upto):
-            if self._range[j] > self._min_range:
-                self.ring.add(int(self._stamps[j]), int(self._sensor[j]), float(self._range[j]),
-                              self._pose[j], float(self._travelled[j]))
-        self._next = max(self._next, upto)
+    def until(self, stamp_ns: int) -> SonarBatch:
+        """Every reading stamped up to ``stamp_ns`` not handed out yet."""
+        upto = max(self._next, int(np.searchsorted(self._stamps, stamp_ns, side="right")))
+        pick = slice(self._next, upto)
+        self._next = upto
+        return SonarBatch(self._stamps[pick], self._sensor[pick], self._range[pick],
+                          self._pose[pick], self._travelled[pick])
 
-    def extract(self, odom_travelled: float) -> FuzzySegments:
-        """The ring's new segments (``odom``); see :meth:`SonarRing.extract`."""
-        return self.ring.extract(odom_travelled)
+
+def sonar_ring(sonar: SonarReadings, config: SonarSegmentConfig) -> SonarRing:
+    """An empty :class:`SonarRing` for the transducers ``sonar`` describes."""
+    return SonarRing(sonar.mounts, sonar.max_range, config, sonar.min_range)
 
 
 def segments_from_log(log: Log, config: Config, sensors: tuple[str, ...] = ("laser", "sonar"),
@@ -114,13 +136,15 @@ def segments_from_log(log: Log, config: Config, sensors: tuple[str, ...] = ("las
     sonar_out: list[FuzzySegments] = [FuzzySegments.empty() for _ in range(n)]
     poses, travelled = interpolate_odometry(log.odom, stamps)
 
-    feed = SonarFeed(log, config.sonar) if "sonar" in sensors else None
+    feed = SonarFeed(log) if "sonar" in sensors else None
+    ring = sonar_ring(log.sonar, config.sonar) if "sonar" in sensors else None
     for i in range(n):
         if "laser" in sensors:
-            laser_out[i] = scan_segments(log.scans, i, config.laser)
+            laser_out[i] = scan_segments(log.scans.ranges[i], log.scans, config.laser,
+                                         int(stamps[i]))
         if feed is not None:
-            feed.feed(int(stamps[i]))
-            segs = feed.extract(float(travelled[i]))
+            feed.until(int(stamps[i])).into(ring)
+            segs = ring.extract(float(travelled[i]))
             sonar_out[i] = transform_segments(segs, geometry.inverse(poses[i]))
         if progress is not None:
             progress(i + 1, n)

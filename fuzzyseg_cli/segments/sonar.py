@@ -94,11 +94,14 @@ def group_readings(points: np.ndarray, delta_max: float, gap: int, ang: float,
 class SonarRing:
     """The sonar ring buffer: ``n`` transducers × ``m`` readings, points in ``odom``."""
 
-    def __init__(self, mounts: np.ndarray, max_range: float, config: SonarSegmentConfig):
+    def __init__(self, mounts: np.ndarray, max_range: float, config: SonarSegmentConfig,
+                 min_range: float = 0.0):
         """``mounts`` (n, 3): transducer poses (x, y, yaw) in ``base_link`` [m, m, rad];
-        ``max_range`` [m]: a reading at or beyond it is "no echo"."""
+        ``max_range`` [m]: a reading at or beyond it is "no echo"; ``min_range`` [m]: a
+        reading at or below it is blanked (the transducer's ringing) and skipped."""
         self.mounts = np.asarray(mounts, dtype=float).reshape(-1, 3)
         self.max_range = float(max_range)
+        self.min_range = float(min_range)
         self.config = config
         if config.ang_test not in ("chord", "step"):
             raise FuzzysegError(f"parameter sonar.ang_test: {config.ang_test!r} is neither "
@@ -118,7 +121,10 @@ class SonarRing:
             odom_travelled: float) -> None:
         """Add one reading of transducer ``sensor``: ``rng`` [m] at ``stamp_ns``, with the
         robot at ``odom_pose`` (x, y, yaw) in ``odom`` and ``odom_travelled`` [m] the
-        odometric distance travelled so far. Invalid or too long readings are ignored."""
+        odometric distance travelled so far. Invalid or too long readings are ignored, and
+        blanked ones (at or below ``min_range``, or NaN) are skipped altogether."""
+        if not rng > self.min_range:
+            return
         if not 0 <= sensor < len(self.mounts):
             raise IndexError(f"sonar transducer {sensor} out of range")
         x, y, yaw = (float(v) for v in odom_pose)

@@ -50,7 +50,8 @@ def test_predict_moves_a_peak_along_its_heading_and_blurs() -> None:
     cfg = GridConfig()
     g = PossibilityGrid.ignorance(BOX, cfg)
     _peak(g, 2.05, 2.05, math.pi / 2)  # facing +y
-    out = predict(g, np.array([0.5, 0.0, 0.1]), cfg)
+    out = g
+    predict(out, np.array([0.5, 0.0, 0.1]), cfg)
     r, c = np.unravel_index(np.argmax(out.height), out.shape)
     xs, ys = out.cell_centres()
     assert abs(xs[c] - 2.05) < 0.11 and abs(ys[r] - 2.55) < 0.11  # moved 0.5 m along +y
@@ -60,7 +61,7 @@ def test_predict_moves_a_peak_along_its_heading_and_blurs() -> None:
     assert out.blur_debt == pytest.approx(cfg.blur_min + cfg.blur_per_m * 0.5)
     assert (out.height >= 0.99).sum() == 1
     # once the debt adds up to a cell, the peak dilates by one cell each way
-    out = predict(out, np.array([1.5, 0.0, 0.0]), cfg)
+    predict(out, np.array([1.5, 0.0, 0.0]), cfg)
     assert (out.height >= 0.99).sum() >= 9
     assert out.blur_debt < cfg.cell_size
 
@@ -69,7 +70,8 @@ def test_predict_spreads_a_vague_heading_in_every_direction() -> None:
     cfg = GridConfig()
     g = PossibilityGrid.ignorance(BOX, cfg)
     _peak(g, 3.05, 2.05, 0.0, core=FULL, support=FULL)
-    out = predict(g, np.array([0.5, 0.0, 0.0]), cfg)
+    out = g
+    predict(out, np.array([0.5, 0.0, 0.0]), cfg)
     for x, y in ((3.55, 2.05), (2.55, 2.05), (3.05, 2.55), (3.05, 1.55)):
         assert out.possibility(x, y, 0.0) > 0.9
 
@@ -109,7 +111,7 @@ def test_update_never_wipes_the_grid_and_raises_the_bias() -> None:
         assert update(g, nothing, no_gate)[1]
     assert g.height.max() == 1.0
     assert g.bias.min() >= cfg.bias_floor
-    assert estimate(g, cfg)[2] is False
+    assert estimate(g, cfg).converged is False
 
 
 def test_update_converges_on_consistent_observations() -> None:
@@ -126,15 +128,16 @@ def test_update_converges_on_consistent_observations() -> None:
     for i in range(len(segs)):
         update(g, ob.model(segs, i), cfg)
     # in the symmetric box alone (1.5, 3.0) facing -x would look the same: two blobs
-    assert estimate(g, cfg)[2] is False
+    assert estimate(g, cfg).converged is False
     # the short wall x=3 (y from 3 to 4) seen 1.5 m to the left-behind, as a segment
     # facing -x in the robot frame, picks one of them
     short = _segment(1.5, math.pi, 0.5)
     short.start[:] = [[-1.5, 2.0]]
     short.end[:] = [[-1.5, 3.0]]
     update(g, ob.model(short, 0), cfg)
-    pose, rel, conv, bx, by, bt = estimate(g, cfg)
-    assert conv, rel
+    est = estimate(g, cfg)
+    pose, bx, by = est.pose, est.box_x, est.box_y
+    assert est.converged, est.reliability
     assert math.hypot(pose[0] - 4.5, pose[1] - 1.0) < 0.15
     assert abs(pose[2]) < math.radians(3)
     assert bx[0] <= 4.5 <= bx[1] and by[0] <= 1.0 <= by[1]
@@ -147,10 +150,11 @@ def test_estimate_refuses_two_separated_blobs() -> None:
     r2, c2 = g.cell_of(4.05, 3.05)
     g.height[r2, c2], g.heading[r2, c2] = 1.0, math.pi
     g.core[r2, c2], g.support[r2, c2] = 0.02, 0.05
-    assert estimate(g, cfg)[2] is False
+    assert estimate(g, cfg).converged is False
     g.height[r2, c2] = 1e-6
-    pose, rel, conv, bx, by, bt = estimate(g, cfg)
-    assert conv and abs(pose[0] - 1.05) < 1e-6 and abs(pose[1] - 1.05) < 1e-6
+    est = estimate(g, cfg)
+    pose, bt = est.pose, est.box_theta
+    assert est.converged and abs(pose[0] - 1.05) < 1e-6 and abs(pose[1] - 1.05) < 1e-6
     assert bt[0] <= 0.0 <= bt[1] and bt[1] - bt[0] < 0.2
 
 
@@ -173,11 +177,11 @@ def test_estimate_takes_a_gapped_corridor_plateau_as_one_blob() -> None:
     g.heading[r0:r0 + 15, c] = 0.0
     g.core[r0:r0 + 15, c] = 0.02
     g.support[r0:r0 + 15, c] = 0.05
-    pose, rel, conv, *_ = estimate(g, cfg)
+    est = estimate(g, cfg)
     xs, ys = g.cell_centres()
     centre = ys[r0:r0 + 15][np.arange(15) != 4].mean()
-    assert abs(pose[1] - centre) < 0.05
-    assert not conv  # 1.4 m long: not compact
+    assert abs(est.pose[1] - centre) < 0.05
+    assert not est.converged  # 1.4 m long: not compact
 
 
 def test_tracking_breaks_the_tie_of_a_corridor_plateau() -> None:
@@ -194,16 +198,18 @@ def test_tracking_breaks_the_tie_of_a_corridor_plateau() -> None:
     g.support[r0:r0 + 15, c] = 0.05
     plain = estimate(g, cfg)
     xs, ys = g.cell_centres()
-    assert abs(plain[0][1] - ys[r0:r0 + 15].mean()) < 0.05
+    assert abs(plain.pose[1] - ys[r0:r0 + 15].mean()) < 0.05
     tracked = estimate(g, cfg, np.array([1.05, 1.1, 0.01]))
     near = ys[r0:r0 + 15][np.abs(ys[r0:r0 + 15] - 1.1) <= cfg.track_radius]
-    assert abs(tracked[0][1] - near.mean()) < 0.05 and abs(tracked[0][0] - 1.05) < 0.06
-    assert tracked[1:3] == plain[1:3]  # reliability and convergence still see the plateau
-    assert np.array_equal(tracked[3], plain[3]) and np.array_equal(tracked[4], plain[4])
+    assert abs(tracked.pose[1] - near.mean()) < 0.05 and abs(tracked.pose[0] - 1.05) < 0.06
+    # reliability, convergence and the box still see the plateau
+    assert (tracked.reliability, tracked.converged) == (plain.reliability, plain.converged)
+    assert np.array_equal(tracked.box_x, plain.box_x)
+    assert np.array_equal(tracked.box_y, plain.box_y)
     for prior in ([1.05, 1.1, math.pi], [4.0, 3.0, 0.0], [1.05, 1.6, 0.0]):
-        assert np.allclose(estimate(g, cfg, np.array(prior))[0], plain[0])
+        assert np.allclose(estimate(g, cfg, np.array(prior)).pose, plain.pose)
     off = dataclasses.replace(cfg, track_radius=0.0)
-    assert np.allclose(estimate(g, off, np.array([1.05, 1.1, 0.0]))[0], plain[0])
+    assert np.allclose(estimate(g, off, np.array([1.05, 1.1, 0.0])).pose, plain.pose)
 
 
 def test_short_segments_are_discounted() -> None:
@@ -248,9 +254,9 @@ def test_tracking_keeps_the_direction_the_robot_was_going() -> None:
         g.heading[r + dr, c + dc] = math.pi if n % 2 == 0 else 0.0
         g.core[r + dr, c + dc], g.support[r + dr, c + dc] = 0.02, 0.05
     plain = estimate(g, cfg)
-    assert abs(abs(plain[0][2]) - math.pi) < 0.05
+    assert abs(abs(plain.pose[2]) - math.pi) < 0.05
     tracked = estimate(g, cfg, np.array([2.05, 2.05, 0.03]))
-    assert abs(tracked[0][2]) < 0.05
-    assert math.hypot(tracked[0][0] - 2.05, tracked[0][1] - 2.05) < 0.1
+    assert abs(tracked.pose[2]) < 0.05
+    assert math.hypot(tracked.pose[0] - 2.05, tracked.pose[1] - 2.05) < 0.1
     loose = dataclasses.replace(cfg, track_angle_deg=190.0)  # turning never counts
-    assert np.allclose(estimate(g, loose, np.array([2.05, 2.05, 0.03]))[0], plain[0])
+    assert np.allclose(estimate(g, loose, np.array([2.05, 2.05, 0.03])).pose, plain.pose)

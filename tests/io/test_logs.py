@@ -27,6 +27,7 @@ from fuzzyseg_cli.records import (
     LocalizationRun,
     Log,
     PoseTrack,
+    RunInfo,
     Sensor,
     SonarReadings,
 )
@@ -188,13 +189,15 @@ def small_run():
     heights = np.array([[0.0, 0.5, 1.0], [0.25, 0.333, 0.75]], dtype=np.float32)
     beliefs = [BeliefSnapshot(int(est.stamps_ns[0]), heights, 0.1, (-1.0, -2.0))]
     gt = PoseTrack(est.stamps_ns.copy(), est.poses + 0.01, "map", "base_link")
-    return LocalizationRun("x", est, gt, small_map(), beliefs, {"grid.cell": "0.1"})
+    return LocalizationRun("x", est, gt, small_map(), beliefs,
+                           RunInfo(cycles=4, cpu_s=0.5, wall_s=0.6, config={"grid.cell": "0.1"},
+                                   extra={"note": "kept"}))
 
 
 def test_results_round_trip(tmp_path):
     run = small_run()
     path = tmp_path / "office-seed0.localized.mcap"
-    write_results(path, run, {"cycles": "4", "cpu_s": "0.5", "wall_s": "0.6"})
+    write_results(path, run)
     back = read_results(path)
     assert back.name == "office-seed0"
     e, b = run.estimates, back.estimates
@@ -206,7 +209,7 @@ def test_results_round_trip(tmp_path):
     assert back.beliefs[0].resolution == pytest.approx(0.1)
     np.testing.assert_allclose(back.ground_truth.poses, run.ground_truth.poses)
     assert len(back.line_map) == 2
-    assert back.run_info == {"grid.cell": "0.1", "cycles": "4", "cpu_s": "0.5", "wall_s": "0.6"}
+    assert back.run_info == run.run_info  # typed, through its strings and back
     # /estimate covariance: (half-width / 2)^2, any heading -> large
     with AnyReader([path]) as reader:
         conn = next(c for c in reader.connections if c.topic == "/estimate")
@@ -225,7 +228,7 @@ def test_our_files_pass_mcap_doctor(tmp_path):
     write_log(tmp_path / "log.mcap", small_log())
     stamps = T0 + np.arange(2, dtype=np.int64)
     write_segments(tmp_path / "seg.mcap", stamps, [make_segments(2, Sensor.LASER, 0)] * 2, [])
-    write_results(tmp_path / "res.mcap", small_run(), {"cycles": "4"})
+    write_results(tmp_path / "res.mcap", small_run())
     write_segments(tmp_path / "seg2.mcap", stamps, [], [make_segments(1, Sensor.SONAR, 0)] * 2,
                    metadata={"fuzzyseg.segments": {"log": "x.mcap"}})
     # A file without attachments (segments) may get doctor "info" notes, never more.

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from fuzzyseg_cli.errors import FuzzysegError
-from fuzzyseg_cli.records import Estimates, LocalizationRun, PoseTrack
+from fuzzyseg_cli.records import Estimates, LocalizationRun, PoseTrack, RunInfo
 from fuzzyseg_cli.report.metrics import (
     RUN_KEYS,
     ate,
@@ -124,14 +124,14 @@ def _straight_run(converged, offset=(0.0, 0.0, 0.0), info=None, truth=True):
     est = true + np.asarray(offset)
     gt = PoseTrack(stamps.copy(), true.copy(), frame_id="map") if truth else None
     return LocalizationRun("straight", _estimates(stamps, est, converged), gt, None,
-                           run_info=info or {})
+                           run_info=info or RunInfo())
 
 
 def test_run_metrics_offset_after_convergence_and_lost_convergence_still_counts():
     conv = np.zeros(21, dtype=bool)
     conv[4:10] = True  # converged at 2.0 s, lost again at 5.0 s
     run = _straight_run(conv, offset=(0.3, 0.4, math.radians(2.0)),
-                        info={"cycles": "21", "cpu_s": "0.5", "wall_s": "0.7"})
+                        info=RunInfo(cycles=21, cpu_s=0.5, wall_s=0.7))
     run.estimates.poses[:4] += [5.0, 5.0, 1.0]  # huge errors before convergence are ignored
     m = run_metrics(run)
     assert tuple(m) == RUN_KEYS
@@ -159,7 +159,7 @@ def test_run_metrics_offset_after_convergence_and_lost_convergence_still_counts(
 def test_run_metrics_log_start_from_run_info_and_explicit_duration():
     conv = np.zeros(21, dtype=bool)
     conv[4:] = True
-    run = _straight_run(conv, info={"log_start_ns": str(T0 - 3 * S)})
+    run = _straight_run(conv, info=RunInfo(log_start_ns=T0 - 3 * S))
     m = run_metrics(run, log_duration_s=60.0)
     assert m["convergence_time_s"] == pytest.approx(5.0)
     assert m["log_duration_s"] == 60.0
@@ -167,7 +167,7 @@ def test_run_metrics_log_start_from_run_info_and_explicit_duration():
 
 
 def test_never_converged_run_has_null_errors_in_json():
-    run = _straight_run(np.zeros(21, dtype=bool), info={"cpu_s": "1.0"})
+    run = _straight_run(np.zeros(21, dtype=bool), info=RunInfo(cpu_s=1.0))
     m = run_metrics(run)
     assert m["converged"] is False and m["convergence_time_s"] is None
     assert m["position_error_m"] == {"max": None, "mean": None, "rmse": None, "p95": None}

@@ -13,7 +13,7 @@ from matplotlib import image as mpimg
 from fuzzyseg_cli.errors import FuzzysegError
 from fuzzyseg_cli.geometry import wrap_angle as wrap
 from fuzzyseg_cli.linemap import LineMap
-from fuzzyseg_cli.records import Estimates, LocalizationRun, PoseTrack
+from fuzzyseg_cli.records import Estimates, LocalizationRun, PoseTrack, RunInfo
 from fuzzyseg_cli.report.metrics import RUN_KEYS, STAT_KEYS, read_tum, write_tum
 from fuzzyseg_cli.report.plots import plot_errors, plot_trajectory
 from fuzzyseg_cli.report.report import make_report
@@ -61,7 +61,7 @@ def synthetic_run(name: str = "office-seed0", seed: int = 0, duration_s: float =
     gt_poses = np.column_stack([6.25 + 4.5 * np.cos(ta), 4.55 + 3.2 * np.sin(ta),
                                 wrap(ta + math.pi / 2)])
     gt = PoseTrack(T0 + np.round(tt * S).astype(np.int64), gt_poses, frame_id="map")
-    info = {"cycles": str(n), "cpu_s": "1.5", "wall_s": "1.9"}
+    info = RunInfo(cycles=n, cpu_s=1.5, wall_s=1.9)
     return LocalizationRun(name, estimates, gt if truth else None, office_map(), run_info=info)
 
 
