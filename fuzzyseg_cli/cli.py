@@ -20,20 +20,12 @@ from . import __version__
 from .errors import FuzzysegError
 from .io.configfile import load_config
 from .io.files import file_stem
-from .records import SENSORS
+from .records import sensor_names
 
 LOGS = Path("logs")
 
 
 # --- helpers shared by the commands -----------------------------------------------------
-
-def _sensors(text: str) -> tuple[str, ...]:
-    names = tuple(s.strip() for s in text.split(",") if s.strip())
-    bad = [s for s in names if s not in SENSORS]
-    if bad or not names:
-        raise FuzzysegError(f"--sensors {text!r}: choose from {','.join(SENSORS)}")
-    return names
-
 
 class Progress:
     """A one-line progress bar on stderr; silent when stderr is not a terminal or --quiet."""
@@ -188,7 +180,7 @@ def segments(log_path: str, out: str | None, sensors: str, as_json: bool, scan_t
       fuzzyseg segments logs/office-seed0.mcap --sensors laser --out /tmp/seg.mcap
     """
     cfg = load_config(config_path, sets)
-    use = _sensors(sensors)
+    use = sensor_names(sensors, "--sensors")
     import numpy as np
 
     from .io.segfile import write_segments
@@ -284,7 +276,8 @@ def map_cmd(log_path: str | None, poses: str, from_grid: str | None, sensors: st
             raise FuzzysegError(f"--poses {poses!r}: use ground_truth, odometry or "
                                 "estimate:RES.mcap")
         progress = Progress("map", quiet)
-        line_map = build_global_map(log, track, cfg, _sensors(sensors), progress=progress)
+        line_map = build_global_map(log, track, cfg, sensor_names(sensors, "--sensors"),
+                                    progress=progress)
         progress.close()
         target = Path(out) if out else LOGS / f"{file_stem(log_path)}.map.json"
     save_line_map(line_map, target)
@@ -319,7 +312,7 @@ def localize(log_path: str, map_path: str | None, sensors: str, out: str | None,
       fuzzyseg localize bag_folder/ --map floor.yaml --set grid.cell_size=0.05
     """
     cfg = load_config(config_path, sets)
-    use = _sensors(sensors)
+    use = sensor_names(sensors, "--sensors")
     from .io.results import write_results
     from .localize import localize as run_localization
 

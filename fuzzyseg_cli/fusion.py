@@ -65,9 +65,9 @@ def _pair_geometry(segs: FuzzySegments, I: np.ndarray, J: np.ndarray,
                    laser_dominates: bool = False) -> _PairGeometry:
     th1, th2 = segs.theta[I], segs.theta[J]
     r1, r2 = segs.rho[I], segs.rho[J]
-    d = fuzzy.wrap_angle(th2 - th1)
+    d = geometry.wrap_angle(th2 - th1)
     flip = np.abs(d) > 0.5 * np.pi
-    d = np.where(flip, fuzzy.wrap_angle(d + np.pi), d)
+    d = np.where(flip, geometry.wrap_angle(d + np.pi), d)
     theta2 = th1 + d
     r2 = np.where(flip, -r2, r2)
     k1, k2 = segs.k[I].astype(float), segs.k[J].astype(float)
@@ -124,7 +124,7 @@ def _candidates(segs: FuzzySegments, config: FusionConfig,
     if active is not None:
         keep = active[I] | active[J]
         I, J = I[keep], J[keep]
-    d = np.abs(fuzzy.wrap_angle(segs.theta[J] - segs.theta[I]))
+    d = np.abs(geometry.wrap_angle(segs.theta[J] - segs.theta[I]))
     d = np.minimum(d, np.pi - d)  # undirected lines
     reach = np.minimum(segs.t_theta[I, 3] + segs.t_theta[J, 3], np.radians(config.max_angle_deg))
     keep = d < reach
@@ -185,7 +185,7 @@ def _fuse_pairs(segs: FuzzySegments, I: np.ndarray, J: np.ndarray, config: Fusio
     start = base + lo[:, None] * u
     end = base + hi[:, None] * u
     flip = rho < 0
-    theta = fuzzy.wrap_angle(np.where(flip, g.phi + np.pi, g.phi))
+    theta = geometry.wrap_angle(np.where(flip, g.phi + np.pi, g.phi))
     rho = np.abs(rho)
     k1, k2 = segs.k[I], segs.k[J]
     # each part's set re-centred on the fused line is widened by its distance from it

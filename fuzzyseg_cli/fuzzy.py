@@ -17,7 +17,8 @@ import numpy as np
 from numba import njit
 from scipy import stats
 
-TWO_PI = 2.0 * np.pi
+from .geometry import wrap_angle
+
 _EPS = 1e-12
 
 
@@ -191,11 +192,6 @@ def _intersection_height(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         h = np.where(gap > 0, gap / np.maximum((d1 - c1) + (b2 - a2), _EPS), 0.0)
     return np.where(cores_overlap, 1.0, np.clip(h, 0.0, 1.0))
-
-
-def wrap_angle(a: np.ndarray | float) -> np.ndarray:
-    """Angle(s) wrapped into ``[-π, π)``."""
-    return (np.asarray(a, dtype=float) + np.pi) % TWO_PI - np.pi
 
 
 def _align_to(cx: np.ndarray, cy: np.ndarray) -> np.ndarray:

@@ -2,13 +2,30 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from .fuzzy import wrap_angle
-
-__all__ = ["wrap_angle", "compose", "inverse", "relative", "transform_points",
+__all__ = ["wrap", "wrap_angle", "compose", "inverse", "relative", "transform_points",
            "line_from_endpoints", "transform_lines", "point_line_distance",
            "interpolate_track"]
+
+
+TWO_PI = 2.0 * math.pi
+
+
+def wrap(a: float | np.ndarray) -> float | np.ndarray:
+    """Angle(s) [rad] wrapped into ``[-π, π)``.
+
+    The one definition of angle wrapping: it works on Python floats and numpy arrays, and
+    the numba kernels compile this same function (``njit(wrap)``).
+    """
+    return (a + math.pi) % TWO_PI - math.pi
+
+
+def wrap_angle(a: np.ndarray | float) -> np.ndarray:
+    """Angle(s) [rad] wrapped into ``[-π, π)``, as a float array."""
+    return wrap(np.asarray(a, dtype=float))
 
 
 def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:

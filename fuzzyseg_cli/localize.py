@@ -52,11 +52,11 @@ from .records import (
     RunInfo,
     Sensor,
     SonarReadings,
+    sensor_names,
 )
 from .segments import (
     SonarBatch,
     SonarFeed,
-    check_sensors,
     interpolate_odometry,
     scan_segments,
     sonar_ring,
@@ -327,7 +327,7 @@ def localize(log: Log, line_map: LineMap, config: Config,
     cycle, a :class:`BeliefSnapshot` at most every ``grid.snapshot_period`` s, and the
     :class:`RunInfo`. ``progress`` is called as ``progress(done, total)``.
     """
-    sensors = check_sensors(sensors)
+    sensors = sensor_names(sensors)
     use_laser = "laser" in sensors and log.scans is not None and len(log.scans) > 0
     use_sonar = "sonar" in sensors and log.sonar is not None and len(log.sonar) > 0
     if not (use_laser or use_sonar):

@@ -14,6 +14,7 @@ from enum import IntEnum
 
 import numpy as np
 
+from .errors import FuzzysegError
 from .linemap import LineMap
 
 
@@ -30,6 +31,22 @@ class Sensor(IntEnum):
 
 
 SENSORS = tuple(s.label for s in Sensor)  # ("laser", "sonar")
+
+
+def sensor_names(sensors: str | tuple[str, ...] | list[str], option: str = "") -> tuple[str, ...]:
+    """Sensor names from ``"laser,sonar"`` or a sequence, checked: a one-line error names
+    the unknown ones, after ``option`` (``--sensors``) when given. The one check of sensor
+    names, for the library and the command line."""
+    where = f"{option} {sensors!r}: " if option else ""
+    if isinstance(sensors, str):
+        sensors = [s.strip() for s in sensors.split(",") if s.strip()]
+    sensors = tuple(sensors)
+    unknown = [s for s in sensors if s not in SENSORS]
+    if unknown or not sensors:
+        raise FuzzysegError(f"{where}unknown sensor(s) "
+                            f"{', '.join(map(repr, unknown)) or 'none given'}"
+                            f" (known: {', '.join(SENSORS)})")
+    return sensors
 
 
 @dataclass
@@ -76,6 +93,14 @@ class LaserScans:
     def angles(self) -> np.ndarray:
         """Beam angles in the laser frame [rad], shape (B,)."""
         return self.angle_min + self.angle_increment * np.arange(self.ranges.shape[1])
+
+    def returns(self, ranges: np.ndarray) -> np.ndarray:
+        """Which of ``ranges`` [m] are returns: finite and strictly inside (``range_min``,
+        ``range_max``); a reading at ``range_max`` is the laser's "no return" (CARMEN's
+        81.83 m), one at ``range_min`` the blanked near field."""
+        r = np.asarray(ranges, dtype=float)
+        with np.errstate(invalid="ignore"):
+            return np.isfinite(r) & (r > self.range_min) & (r < self.range_max)
 
 
 @dataclass

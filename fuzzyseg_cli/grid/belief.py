@@ -24,6 +24,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .. import geometry
 from ..config import GridConfig
 from ..errors import FuzzysegError
 from ..linemap import LineMap
@@ -127,10 +128,7 @@ def _jit(fn):  # noqa: ANN001, ANN202
     return njit(cache=True, inline="always")(fn)
 
 
-@_jit
-def wrap(a: float) -> float:
-    """Angle wrapped into [-π, π)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+wrap = _jit(geometry.wrap)  # the angle wrapping of geometry.wrap, compiled
 
 
 @_jit

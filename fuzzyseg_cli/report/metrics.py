@@ -44,11 +44,11 @@ RPE_DELTA_S = 1.0  # s, the pair spacing of the run record's RPE
 
 
 def scan_points(scans: LaserScans, i: int, pose: np.ndarray) -> np.ndarray:
-    """The valid returns of scan ``i`` (finite, within [range_min, range_max)) as points
+    """The returns of scan ``i`` (:meth:`~fuzzyseg_cli.records.LaserScans.returns`) as points
     (K, 2) in ``map``, through ``pose`` (base_link in map) ⊕ the laser mount: with a pose
     estimate and a map, how far they fall from its walls measures a run without reference."""
     r = np.asarray(scans.ranges[i], dtype=float)
-    ok = np.isfinite(r) & (r >= scans.range_min) & (r < scans.range_max)
+    ok = scans.returns(r)
     a = scans.angles[ok]
     local = np.stack([r[ok] * np.cos(a), r[ok] * np.sin(a)], axis=-1)
     return transform_points(compose(np.asarray(pose, float), np.asarray(scans.mount, float)),

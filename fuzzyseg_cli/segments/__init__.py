@@ -16,7 +16,7 @@ import numpy as np
 from .. import geometry
 from ..config import Config, LaserSegmentConfig, SonarSegmentConfig
 from ..errors import FuzzysegError
-from ..records import SENSORS, FuzzySegments, LaserScans, Log, PoseTrack, SonarReadings
+from ..records import FuzzySegments, LaserScans, Log, PoseTrack, SonarReadings, sensor_names
 from .fit import transform_segments
 from .laser import extract_laser_segments
 from .sonar import SonarRing
@@ -34,23 +34,13 @@ def interpolate_odometry(odom: PoseTrack, stamps_ns: np.ndarray) -> tuple[np.nda
     return poses, travelled
 
 
-def check_sensors(sensors: tuple[str, ...] | list[str]) -> tuple[str, ...]:
-    """``sensors`` as a tuple, or a one-line error naming the unknown ones."""
-    sensors = tuple(sensors)
-    unknown = [s for s in sensors if s not in SENSORS]
-    if unknown or not sensors:
-        raise FuzzysegError(f"unknown sensor(s) {', '.join(map(repr, unknown)) or 'none given'}"
-                            f" (known: {', '.join(SENSORS)})")
-    return sensors
-
-
 def scan_segments(ranges: np.ndarray, scans: LaserScans, config: LaserSegmentConfig,
                   stamp_ns: int) -> FuzzySegments:
     """Fuzzy segments in ``base_link`` of one scan's ``ranges`` (B,) [m], taken by the laser
     that ``scans`` describes (beam angles, mount, limits). Readings at or outside
     (``range_min``, ``range_max``) are no returns."""
     r = np.asarray(ranges, dtype=float)
-    r = np.where((r > scans.range_min) & (r < scans.range_max), r, np.nan)
+    r = np.where(scans.returns(r), r, np.nan)
     return extract_laser_segments(r, scans.angles, np.asarray(scans.mount, dtype=float),
                                   config, int(stamp_ns))
 
@@ -116,7 +106,7 @@ def segments_from_log(log: Log, config: Config, sensors: tuple[str, ...] = ("las
     interpolated at that stamp. A sensor not asked for gives empty sets. ``progress``
     is called as ``progress(done, total)``.
     """
-    sensors = check_sensors(sensors)
+    sensors = sensor_names(sensors)
     has_scans = log.scans is not None and len(log.scans) > 0
     has_sonar = log.sonar is not None and len(log.sonar) > 0
     if "laser" in sensors and not has_scans:

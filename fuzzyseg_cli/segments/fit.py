@@ -11,7 +11,10 @@ from numba import njit
 from scipy import stats
 
 from .. import fuzzy, geometry
+from ..geometry import wrap
 from ..records import FuzzySegments, Sensor
+
+_wrap = njit(cache=True, inline="always")(wrap)  # geometry.wrap, compiled for fit_group
 
 
 def fit_line(points: np.ndarray) -> tuple[float, float, float]:
@@ -32,40 +35,69 @@ def fit_line(points: np.ndarray) -> tuple[float, float, float]:
     rho = centroid[0] * nx + centroid[1] * ny
     if rho < 0:
         rho, theta = -rho, theta + np.pi
-    theta = (theta + np.pi) % (2 * np.pi) - np.pi
+    theta = wrap(theta)
     return float(rho), float(theta), float(lam_min)
+
+
+@njit(cache=True)
+def end_point_groups(xs: np.ndarray, ys: np.ndarray, i0: int, i1: int, delta_max: float,
+                     min_points: int) -> np.ndarray:
+    """Iterative end-point fit of the ordered points ``i0..i1`` (inclusive) of ``xs``, ``ys``
+    [m] (docs/method.md §3.1 step 2).
+
+    Join the first and last point; if the point farthest from that chord is more than
+    ``delta_max`` [m] away, split there and recurse. Returns the inclusive index ranges
+    ``(m, 2)`` of the groups with at least ``min_points`` points, in order.
+    """
+    out = np.empty((max(i1 - i0 + 2, 1), 2), dtype=np.int64)
+    count = 0
+    stack = np.empty((max(i1 - i0 + 2, 1), 2), dtype=np.int64)
+    stack[0, 0] = i0
+    stack[0, 1] = i1
+    top = 1
+    while top > 0:
+        top -= 1
+        a = stack[top, 0]
+        b = stack[top, 1]
+        if b - a + 1 < min_points:
+            continue
+        px = xs[a]
+        py = ys[a]
+        dx = xs[b] - px
+        dy = ys[b] - py
+        norm = np.hypot(dx, dy)
+        j_best = 0
+        d_best = -1.0
+        for j in range(a, b + 1):
+            if norm < 1e-12:
+                d = np.hypot(xs[j] - px, ys[j] - py)
+            else:
+                d = abs((xs[j] - px) * dy - (ys[j] - py) * dx) / norm
+            if d > d_best:
+                d_best = d
+                j_best = j
+        if d_best > delta_max and a < j_best < b:
+            stack[top, 0] = j_best  # right part below, so the left part comes first
+            stack[top, 1] = b
+            stack[top + 1, 0] = a
+            stack[top + 1, 1] = j_best
+            top += 2
+            continue
+        out[count, 0] = a
+        out[count, 1] = b
+        count += 1
+    return out[:count]
 
 
 def iterative_end_point_fit(points: np.ndarray, delta_max: float,
                             n_min: int) -> list[tuple[int, int]]:
-    """Split an ordered run of points (N, 2) into collinear groups (SPEC §3.1 step 2).
-
-    Join the first and last point; if the point farthest from that chord is more than
-    ``delta_max`` [m] away, split there and recurse. Returns ``[(i0, i1), ...]``, the
-    inclusive index ranges of the groups with at least ``n_min`` points, in order.
-    """
-    pts = np.asarray(points, dtype=float)
-    out: list[tuple[int, int]] = []
-    stack = [(0, len(pts) - 1)]
-    while stack:
-        i0, i1 = stack.pop()
-        if i1 - i0 + 1 < max(n_min, 2):
-            continue
-        p, q = pts[i0], pts[i1]
-        d = q - p
-        norm = np.hypot(d[0], d[1])
-        seg = pts[i0:i1 + 1] - p
-        if norm < 1e-12:
-            dist = np.hypot(seg[:, 0], seg[:, 1])
-        else:
-            dist = np.abs(seg[:, 0] * d[1] - seg[:, 1] * d[0]) / norm
-        j = int(np.argmax(dist))
-        if dist[j] > delta_max and 0 < j < i1 - i0:
-            stack.append((i0 + j, i1))  # pushed first, so the left part is handled first
-            stack.append((i0, i0 + j))
-        else:
-            out.append((i0, i1))
-    return out
+    """Split an ordered run of points (N, 2) [m] into collinear groups (docs/method.md §3.1
+    step 2; :func:`end_point_groups`). Returns ``[(i0, i1), ...]``, the inclusive index
+    ranges of the groups with at least ``n_min`` points, in order."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    xs, ys = np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1])
+    groups = end_point_groups(xs, ys, 0, len(pts) - 1, float(delta_max), max(int(n_min), 2))
+    return [(int(g[0]), int(g[1])) for g in groups]
 
 
 # --------------------------------------------------------------------------------------
@@ -120,7 +152,7 @@ def fit_group(xs: np.ndarray, ys: np.ndarray, i0: int, i1: int) -> tuple:
         theta += np.pi
         nx = -nx
         ny = -ny
-    theta = (theta + np.pi) % (2.0 * np.pi) - np.pi
+    theta = _wrap(theta)
     # direction along the line and the extreme projections
     ux = -ny
     uy = nx

@@ -23,7 +23,7 @@ from numba import njit
 
 from ..config import LaserSegmentConfig
 from ..records import FuzzySegments, Sensor
-from .fit import build_segments, fit_group, t1_trapezoids
+from .fit import build_segments, end_point_groups, fit_group, t1_trapezoids
 
 
 @njit(cache=True)
@@ -39,7 +39,6 @@ def _scan_groups(xs: np.ndarray, ys: np.ndarray, r: np.ndarray, phi: np.ndarray,
     n = len(xs)
     out = np.empty((n // 2 + 1, 8))
     count = 0
-    stack = np.empty((n + 1, 2), dtype=np.int64)
     run_start = 0
     n_min = max(n_min, 3)
     for i in range(1, n + 1):
@@ -51,38 +50,10 @@ def _scan_groups(xs: np.ndarray, ys: np.ndarray, r: np.ndarray, phi: np.ndarray,
                 if gap <= d_max:
                     continue
         # the run [run_start, i - 1] is complete: iterative end-point fit
-        top = 0
-        stack[0, 0] = run_start
-        stack[0, 1] = i - 1
-        top = 1
-        while top > 0:
-            top -= 1
-            i0 = stack[top, 0]
-            i1 = stack[top, 1]
-            if i1 - i0 + 1 < n_min:
-                continue
-            px = xs[i0]
-            py = ys[i0]
-            dx = xs[i1] - px
-            dy = ys[i1] - py
-            norm = np.hypot(dx, dy)
-            j_best = 0
-            d_best = -1.0
-            for j in range(i0, i1 + 1):
-                if norm < 1e-12:
-                    d = np.hypot(xs[j] - px, ys[j] - py)
-                else:
-                    d = abs((xs[j] - px) * dy - (ys[j] - py) * dx) / norm
-                if d > d_best:
-                    d_best = d
-                    j_best = j
-            if d_best > delta_max and i0 < j_best < i1:
-                stack[top, 0] = j_best  # right part below, so the left part comes first
-                stack[top, 1] = i1
-                stack[top + 1, 0] = i0
-                stack[top + 1, 1] = j_best
-                top += 2
-                continue
+        groups = end_point_groups(xs, ys, run_start, i - 1, delta_max, n_min)
+        for g in range(len(groups)):
+            i0 = groups[g, 0]
+            i1 = groups[g, 1]
             rho, theta, s, x0, y0, x1, y1 = fit_group(xs, ys, i0, i1)
             # drop end points off the group's line (the corner point of the next wall)
             while i1 - i0 + 1 > n_min:

@@ -30,6 +30,7 @@ import numpy as np
 from .. import fuzzy
 from ..config import SonarSegmentConfig
 from ..errors import FuzzysegError
+from ..geometry import wrap
 from ..records import FuzzySegments, Sensor
 from .fit import fuzzy_segment_from_points
 
@@ -73,7 +74,7 @@ def group_readings(points: np.ndarray, delta_max: float, gap: int, ang: float,
                             break
                     direction = np.arctan2(pts[j, 1] - pts[w, 1], pts[j, 0] - pts[w, 0])
                     prev_dir = np.arctan2(u[1] - p1[1], u[0] - p1[0])
-                turn = (direction - prev_dir + np.pi) % (2.0 * np.pi) - np.pi
+                turn = wrap(direction - prev_dir)
                 ok = abs(turn) < ang
             if ok:
                 members.append(j)

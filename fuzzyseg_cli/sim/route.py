@@ -30,6 +30,7 @@ from scipy.sparse import csgraph
 
 from ..config import SimConfig
 from ..errors import FuzzysegError
+from ..geometry import wrap
 from ..io.files import read_text
 from ..linemap import LineMap
 
@@ -362,7 +363,7 @@ class PathFollower:
             tx, ty = self.point_at(min(self.progress + look, self.total))
             dist = math.hypot(tx - x, ty - y)
         alpha = math.atan2(ty - y, tx - x) - th
-        alpha = (alpha + math.pi) % (2.0 * math.pi) - math.pi
+        alpha = wrap(alpha)
         if abs(alpha) > self.turn_in_place * (0.5 + 0.5 * tight) or dist < 0.02:
             # keep turning the way we started while the target is still well behind (a
             # target straight behind would otherwise flip the direction every tick)
