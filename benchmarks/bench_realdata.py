@@ -44,7 +44,6 @@ OLIN_MCAP = "ros2/olin-mac-first-floor"
 OLIN_DB3 = "ros2/olin-mac-first-floor-db3"
 OLIN_MAP = "maps/mac_1st_floor_final.yaml"
 INTEL_CONFIG = CONFIGS / "intel.toml"
-OLIN_CONFIG = CONFIGS / "olin.toml"
 
 
 def datasets_dir() -> Path | None:
@@ -214,7 +213,7 @@ def run_olin(data: Path, work: Path, figures: Path) -> dict:
     from fuzzyseg_cli.io.results import read_results
 
     yaml = data / OLIN_MAP
-    cfg = _config_args(OLIN_CONFIG)
+    cfg: list[str] = []  # the defaults
     out = {"name": "olin", "forms": {}}
     commands = []
     for form, folder in (("mcap", OLIN_MCAP), ("db3", OLIN_DB3)):
@@ -481,7 +480,7 @@ def render_doc(intel: dict | None, olin: dict | None) -> str:
             "Furniture, people and anything not in the map lengthen the tail (p90) without "
             "any localization error; the median is the measure of fit. The robot drives "
             "only 8.3 m, so this is a short test. Parameters: "
-            f"{_config_text(OLIN_CONFIG)}\n",
+            "the defaults (`fuzzyseg params`).\n",
             "Both bag forms are localized: the MCAP folder and the original sqlite3 (db3) "
             "folder, which carries no message definitions and is read with the ROS 2 Humble "
             "type store.\n",

@@ -213,12 +213,12 @@ def table(res: dict) -> str:
     return "\n".join(lines)
 
 
-NOTES = """## Choices made where SPEC leaves room (segments stage)
+NOTES = """## Choices made where the paper leaves room (segments stage)
 
 * **Standard error of ρ (eq. 5).** `s = σ·sqrt(1/k + t_c²/S_tt)`: the regression standard
   error of the offset measured from the frame's origin (`t_c` = centroid's position along
   the line from the foot of the normal, `S_tt` = the larger scatter eigenvalue). It is
-  SPEC's `σ/sqrt(k)` when the points face the origin squarely and adds what the
+  the paper's `σ/sqrt(k)` when the points face the origin squarely and adds what the
   orientation error does to ρ for a wall seen off to one side. Sonar segments are fitted
   in `odom` but their `s` is taken from the robot's latest position, since they are used
   in `base_link`.
@@ -228,10 +228,10 @@ NOTES = """## Choices made where SPEC leaves room (segments stage)
 * **Laser end trimming.** After the iterative end-point fit an end point more than
   `end_trim` (2.5 cm) off its group's line is dropped and the group refitted: the split
   point at a corner often belongs to the next wall.
-* **Sonar direction test.** SPEC compares consecutive step directions; a few cm of range
+* **Sonar direction test.** The paper compares consecutive step directions; a few cm of range
   noise on 0.1 m steps turns them at random and cuts wall traces short. The default
   (`sonar.ang_test = "chord"`) compares the direction from the latest member at least
-  `δmax` back to the new point with the candidate's chord `P_1 → P_u`; `"step"` is SPEC's
+  `δmax` back to the new point with the candidate's chord `P_1 → P_u`; `"step"` is the paper's
   literal test. Measured (seeds 1-3, 120 s): chord 3361 segments, 74.7 % matching,
   σΔρ 1.8 cm; step 1650 segments, 86.1 % matching, σΔρ 1.3 cm. Chord gives twice the
   wall evidence at a lower match rate; `--set sonar.ang_test=step` switches.
@@ -240,7 +240,7 @@ NOTES = """## Choices made where SPEC leaves room (segments stage)
   previous extraction are returned; their `k` counts all their readings.
 * **Sonar walk per transducer.** The walk does not run on from one transducer's readings
   into the next one's. Readings at the blanking distance (`min_range`) are dropped.
-* **Sonar `min_points` = 5** (SPEC: 4): with 4, 3938 segments and 69.9 % matching; with 5,
+* **Sonar `min_points` = 5** (the paper: 4): with 4, 3938 segments and 69.9 % matching; with 5,
   3361 and 74.7 % (seeds 1-3, 120 s; the misses are mostly 4-8° off in orientation).
 * **Sonar k1-k4.** With `k1..k4 = 0` (t1 alone) the support held the truth in 84 % of matched
   sonar segments, the core in 54 %; the defaults bring this to ~96 % and ~76 %.

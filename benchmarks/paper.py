@@ -25,7 +25,7 @@ DOCS = ROOT / "docs"
 
 EXPERIMENTS = {"office": 180.0, "corridor": 300.0}
 
-# SPEC §6 / the paper's Table: what the authors measured on the real ATRV Jr.
+# docs/method.md §6 / the paper's Table: what the authors measured on the real ATRV Jr.
 PAPER = {
     "office": {"size": "12.5 × 9.1 m", "pos_max": "< 0.30", "pos_mean": "—",
                "head_max": "< 17", "head_mean": "—"},

@@ -73,7 +73,7 @@ def common(f: Callable) -> Callable:
 
 
 def topics(f: Callable) -> Callable:
-    """Topic and frame names for other people's bags (defaults: the CONTRACT's)."""
+    """Topic and frame names for other people's bags (defaults: docs/formats.md's)."""
     f = click.option("--base-frame", default="base_link", show_default=True,
                      help="The robot's frame in /tf and /tf_static.")(f)
     f = click.option("--sonar-topic", default="/sonar", show_default=True,

@@ -27,7 +27,7 @@ from .errors import FuzzysegError
 class SimConfig:
     """The simulated robot, sensors and route (``fuzzyseg simulate``).
 
-    Modelled on the paper's platform (SPEC §6): an iRobot ATRV Jr with skid steering, a
+    Modelled on the paper's platform (docs/method.md §6): an iRobot ATRV Jr with skid steering, a
     SICK LMS laser (180° forward) and 17 sonars mostly forward and to the sides.
     """
 
@@ -84,7 +84,7 @@ class SimConfig:
 
 @dataclass
 class LaserSegmentConfig:
-    """Fuzzy segments from laser scans (SPEC §3.1).
+    """Fuzzy segments from laser scans (docs/method.md §3.1).
 
     Defaults tuned on simulated office logs (``fuzzyseg_cli.sim``, seeds 1-3, default
     noise); ``benchmarks/bench_segments.py`` measures them (docs/segments-benchmark.md).
@@ -113,7 +113,7 @@ class LaserSegmentConfig:
 
 @dataclass
 class SonarSegmentConfig:
-    """Fuzzy segments from the sonar ring buffer (SPEC §3.2).
+    """Fuzzy segments from the sonar ring buffer (docs/method.md §3.2).
 
     Defaults tuned on simulated office logs (``fuzzyseg_cli.sim``, seeds 1-3, default
     noise); ``benchmarks/bench_segments.py`` measures them (docs/segments-benchmark.md).
@@ -121,15 +121,15 @@ class SonarSegmentConfig:
 
     buffer_size: int = 20  # -, readings kept per transducer (m): 5 s at 4 Hz, ~2.5 m of travel
     range_threshold: float = 3.0  # m, longer readings are not used (wide cone, multipath)
-    delta_max: float = 0.35  # m, max distance between consecutive points (SPEC reference)
-    gap: int = 10  # -, max consecutive outliers while growing a group (SPEC reference)
-    ang_deg: float = 15.0  # deg, max direction change while growing a group (SPEC reference)
+    delta_max: float = 0.35  # m, max distance between consecutive points (paper's value)
+    gap: int = 10  # -, max consecutive outliers while growing a group (paper's value)
+    ang_deg: float = 15.0  # deg, max direction change while growing a group (paper's value)
     # "chord": P_w→o_i (P_w: latest member >= delta_max back) against the chord P_1→P_u;
-    # "step": P_u→o_i against P_(u-1)→P_u (SPEC literally). Range noise turns 0.1 m steps
+    # "step": P_u→o_i against P_(u-1)→P_u (the paper's test). Range noise turns 0.1 m steps
     # at random: "step" kept half the segments (86 % vs 75 % matching a wall, seeds 1-3)
     ang_test: str = "chord"  # -, which direction the ang test compares (see segments/sonar.py)
-    min_points: int = 5  # -, fewest readings (SPEC: 4; 5 lifts the match rate 70 -> 75 %)
-    min_length: float = 0.3  # m, shorter segments are dropped (SPEC reference)
+    min_points: int = 5  # -, fewest readings (the paper: 4; 5 lifts the match rate 70 -> 75 %)
+    min_length: float = 0.3  # m, shorter segments are dropped (the paper's reference value)
     extract_rate: float = 10.0  # Hz, extraction rate when a log has sonar but no laser scans
     # --- uncertainty (eq. 6, 7). t1 alone held the truth in 84 % of matched segments;
     # these bring the support to ~96 % and the core to ~76 % (seeds 1-3, office, 120 s)
@@ -142,9 +142,9 @@ class SonarSegmentConfig:
 
 @dataclass
 class FusionConfig:
-    """Collinearity, fusion and the local fuzzy segment map (SPEC §4)."""
+    """Collinearity, fusion and the local fuzzy segment map (docs/method.md §4)."""
 
-    # --- collinearity (SPEC §4): both matching degrees above their threshold, and close
+    # --- collinearity (docs/method.md §4): both matching degrees above their threshold, and close
     eps_theta: float = 0.2  # -, min M(θ1+tθ1, θ2+tθ2): for equal sets (core = support/2) the
     # centres may differ by up to ~1.2 support half-widths (M = 0.33 at 1.0, 0.21 at 1.2)
     eps_rho: float = 0.2  # -, min M(ρ1+tρ1, ρ2+tρ2) at the overlap: same tolerance for offsets
@@ -186,7 +186,7 @@ class FusionConfig:
 
 @dataclass
 class GridConfig:
-    """The 2½-D fuzzy possibility grid (SPEC §5) and the localization loop."""
+    """The 2½-D fuzzy possibility grid (docs/method.md §5) and the localization loop."""
 
     cell_size: float = 0.10  # m, grid resolution (the paper's 10 cm)
     margin: float = 0.5  # m, grid = map bounding box grown by this on every side
@@ -249,7 +249,7 @@ class GridConfig:
     #   share falls (a lost robot recovers; a wrong early peak does not shut out the evidence)
     lost_window: int = 30  # -, observations in that count
     conflict_to_bias: float = 0.5  # -, share of the conflict (1 - max before normalising) added
-    #   to every cell's bias (SPEC: all of it; half keeps one bad sonar echo from flattening
+    #   to every cell's bias (the paper: all of it; half keeps one bad sonar echo from flattening
     #   a converged belief, tuned on office/lab seeds 0-2)
     update_min_d: float = 0.10  # m, apply observations only after moving this far (AMCL-like)
     update_min_a_deg: float = 5.0  # deg, ... or after turning this much

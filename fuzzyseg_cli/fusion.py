@@ -1,4 +1,4 @@
-"""Fusing fuzzy segments (SPEC §4): collinearity, eq. 11-12, the local and global maps.
+"""Fusing fuzzy segments (docs/method.md §4): collinearity, eq. 11-12, the local and global maps.
 
 All functions work on :class:`~fuzzyseg_cli.segments.fit.FuzzySegments` in one frame
 (metres, radians). Lines are undirected: ``(ρ, θ)`` and ``(−ρ, θ + π)`` are the same line,
@@ -151,7 +151,7 @@ def _scored_pairs(segs: FuzzySegments, config: FusionConfig,
 # ---------------------------------------------------------------------------- public API
 
 def collinear_pairs(segs: FuzzySegments, config: FusionConfig) -> np.ndarray:
-    """Index pairs ``(i, j)``, ``i < j``, of collinear segments (SPEC §4), shape (P, 2).
+    """Index pairs ``(i, j)``, ``i < j``, of collinear segments (docs/method.md §4), shape (P, 2).
 
     Collinear: ``M(θi+tθi, θj+tθj) > eps_theta``, ``M(ρi+tρi, ρj+tρj) > eps_rho`` with the
     offsets compared at the overlap, and projections overlapping or within ``gap`` [m].
@@ -276,7 +276,7 @@ def _dense_enough(segs: FuzzySegments, config: FusionConfig) -> np.ndarray:
 # ---------------------------------------------------------------------------- local map
 
 class LocalMap:
-    """The local fuzzy segment map (SPEC §4), kept in the odometric frame ``odom``.
+    """The local fuzzy segment map (docs/method.md §4), kept in the odometric frame ``odom``.
 
     Each cycle the localizer calls :meth:`insert` with the new segments (in ``odom``) and
     the odometer reading, then :meth:`observations` for the segments that received new

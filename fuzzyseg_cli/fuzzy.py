@@ -1,4 +1,4 @@
-"""Trapezoidal fuzzy sets (SPEC §1), vectorised over a leading shape.
+"""Trapezoidal fuzzy sets (docs/method.md §1), vectorised over a leading shape.
 
 A trapezoid is an array ``(..., 4)`` holding ``(a, b, c, d)`` with ``a ≤ b ≤ c ≤ d``:
 membership 0 outside ``[a, d]``, 1 on the core ``[b, c]``, linear in between.
@@ -32,7 +32,7 @@ def centred(v1: np.ndarray | float, v0: np.ndarray | float) -> np.ndarray:
 def from_confidence(sigma: np.ndarray | float, dof: np.ndarray | float | None = None) -> np.ndarray:
     """Centred trapezoid from a standard error: 0.68 interval as core, 0.95 as support.
 
-    With ``dof`` the Student-t quantiles are used (SPEC §2.1), else the normal ones.
+    With ``dof`` the Student-t quantiles are used (docs/method.md §2.1), else the normal ones.
     """
     sigma = np.asarray(sigma, dtype=float)
     if dof is None:

@@ -205,7 +205,7 @@ class Log:
 
 @dataclass
 class Estimates:
-    """Localization output, one row per cycle (CONTRACT "Localization results").
+    """Localization output, one row per cycle (docs/formats.md "Localization results").
 
     ``poses`` (N, 3) in ``map``; ``reliability`` (N,) in [0, 1]; ``converged`` bool (N,);
     ``box_x``, ``box_y`` (N, 2) [m] and ``box_theta`` (N, 2) [rad] are the uncertainty box

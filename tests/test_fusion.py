@@ -1,4 +1,4 @@
-"""Fusion of fuzzy segments (SPEC §4): collinearity, eq. 11-12, the local fuzzy segment map."""
+"""Fusion of fuzzy segments (docs/method.md §4): collinearity, eq. 11-12, the local map."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Property tests for the trapezoidal fuzzy-set algebra (SPEC §1)."""
+"""Property tests for the trapezoidal fuzzy-set algebra (docs/method.md §1)."""
 
 import numpy as np
 from hypothesis import given, settings

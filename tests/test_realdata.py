@@ -20,16 +20,11 @@ INTEL = DATA / "carmen" / "intel-corrected.log.gz"
 OLIN = {"mcap": DATA / "ros2" / "olin-mac-first-floor",
         "db3": DATA / "ros2" / "olin-mac-first-floor-db3"}
 OLIN_MAP = DATA / "maps" / "mac_1st_floor_final.yaml"
-OLIN_CONFIG = ROOT / "docs" / "configs" / "olin.toml"
 
 needs_olin = pytest.mark.skipif(not (OLIN["mcap"].is_dir() and OLIN["db3"].is_dir()
                                      and OLIN_MAP.is_file()),
                                 reason=f"Olin bag or map not found under {DATA}")
 needs_intel = pytest.mark.skipif(not INTEL.is_file(), reason=f"{INTEL} not found")
-
-
-def _config() -> list[str]:
-    return ["--config", str(OLIN_CONFIG)] if OLIN_CONFIG.is_file() else []
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +35,7 @@ def olin_runs(tmp_path_factory: pytest.TempPathFactory) -> dict:
     for form, folder in OLIN.items():
         target = work / f"olin-{form}.localized.mcap"
         code = main(["localize", str(folder), "--map", str(OLIN_MAP), "--sensors", "laser",
-                     *_config(), "--out", str(target), "--quiet"])
+                     "--out", str(target), "--quiet"])
         assert code == 0
         out[form] = target
     return out

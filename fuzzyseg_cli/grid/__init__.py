@@ -1,4 +1,5 @@
-"""The 2½-D fuzzy possibility grid (SPEC §5): belief, predict, observe, update, estimate."""
+"""The 2½-D fuzzy possibility grid (docs/method.md §5): belief, predict, observe, update,
+estimate."""
 
 from .belief import PossibilityGrid
 from .estimate import Estimate, estimate

@@ -1,4 +1,4 @@
-"""The 2½-D fuzzy possibility grid (SPEC §5 "Belief").
+"""The 2½-D fuzzy possibility grid (docs/method.md §5 "Belief").
 
 Each cell ``(row, col)`` covers ``[x0 + col·s, x0 + (col+1)·s) × [y0 + row·s, ...)`` in
 ``map`` (``origin = (x0, y0)``, ``s = cell_size``) and holds:

@@ -1,4 +1,4 @@
-"""Defuzzification (SPEC §5 "Output"): pose, reliability, convergence, uncertainty box.
+"""Defuzzification (docs/method.md §5 "Output"): pose, reliability, convergence, uncertainty box.
 
 Never changes the belief.
 

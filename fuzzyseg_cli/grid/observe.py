@@ -1,4 +1,4 @@
-"""The sensor model S(·|r) of one observed fuzzy segment (SPEC §5 "Observation").
+"""The sensor model S(·|r) of one observed fuzzy segment (docs/method.md §5 "Observation").
 
 For an observed segment ``r = (ρ_o, θ_o, tρ, tθ)`` in ``base_link`` and a map segment ``j``
 (normal ``φ_j``, offset ``p_j``) at cell centre ``(x, y)``: ``d_j = |x cos φ_j + y sin φ_j − p_j|``,

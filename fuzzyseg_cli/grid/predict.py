@@ -1,4 +1,4 @@
-"""The motion update G' = G ⊕ B (SPEC §5, eq. 13).
+"""The motion update G' = G ⊕ B (docs/method.md §5, eq. 13).
 
 For an odometry increment ``(Δx, Δy, Δθ)`` in the robot frame (``base_link`` at the start
 of the increment), every cell moves its height by the increment rotated by its own

@@ -1,4 +1,4 @@
-"""The product update G = G' ⊗ S(·|r) (SPEC §5, eq. 14), and when to apply it.
+"""The product update G = G' ⊗ S(·|r) (docs/method.md §5, eq. 14), and when to apply it.
 
 Per cell, with the belief ``π = max(b, h·μ_T)`` and the observation
 ``S = max(f, s·μ_S)`` (``f`` = the sensor model's floor), the product has three

@@ -53,7 +53,7 @@ def add_track(out: McapOut, topic: str, track: PoseTrack) -> None:
 
 def write_log(path: str | Path, log: Log,
               metadata: dict[str, dict[str, str]] | None = None) -> None:
-    """Write ``log`` as an MCAP ROS 2 log (CONTRACT "Logs"), atomically.
+    """Write ``log`` as an MCAP ROS 2 log (docs/formats.md "Logs"), atomically.
 
     Topics ``/scan``, ``/sonar`` (one Range per reading, frame ``sonar_<i>``), ``/odom``,
     ``/ground_truth``, ``/tf_static`` (``base_link`` -> laser and sonar frames from the

@@ -1,7 +1,7 @@
 """The ROS 2 type store: ROS 2 Humble's standard messages plus ``fuzzyseg_msgs``.
 
 fuzzyseg's own data travels in custom messages of a package ``fuzzyseg_msgs``
-(CONTRACT "Fuzzy segments", "Localization results"). Every MCAP file fuzzyseg writes
+(docs/formats.md "Fuzzy segments", "Localization results"). Every MCAP file fuzzyseg writes
 embeds each channel's ``ros2msg`` definition (:func:`msgdef_text`), so readers need no
 ROS install; :func:`typestore_from_definitions` turns embedded definitions back into a
 type store for decoding.
@@ -48,7 +48,7 @@ MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
 
 POSE_TYPES = (ODOMETRY, POSE_COV_STAMPED, POSE_STAMPED)
 
-#: The ``fuzzyseg_msgs`` definitions, exactly as CONTRACT states them.
+#: The ``fuzzyseg_msgs`` definitions, exactly as docs/formats.md states them.
 CUSTOM_MSGS: dict[str, str] = {
     FUZZY_SEGMENT: """\
 float64 rho

@@ -48,7 +48,7 @@ def _covariance(est: Estimates, i: int) -> np.ndarray:
 
 
 def write_results(path: str | Path, run: LocalizationRun) -> None:
-    """Write a localization run as MCAP (CONTRACT "Localization results"), atomically.
+    """Write a localization run as MCAP (docs/formats.md "Localization results"), atomically.
 
     ``/estimate`` and ``/localization`` one per cycle (frame ``map``), ``/belief`` from
     ``run.beliefs`` (heights x 100 as int8), ``/ground_truth`` when present, attachment

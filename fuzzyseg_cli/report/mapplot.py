@@ -10,17 +10,15 @@ from __future__ import annotations
 
 import os
 
-import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection, PolyCollection
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.collections import LineCollection, PolyCollection  # noqa: E402
-from matplotlib.lines import Line2D  # noqa: E402
-from matplotlib.patches import Patch  # noqa: E402
-
-from ..io.atomic import atomic_path  # noqa: E402
-from ..io.linemap import LineMap  # noqa: E402
+from ..io.atomic import atomic_path
+from ..linemap import LineMap
 
 LASER_COLOUR = "#1f5fbf"
 SONAR_COLOUR = "#d9730d"
@@ -56,7 +54,9 @@ def plot_segment_map(m: LineMap, path: str | os.PathLike[str],
     """
     if reference is not None and reference.frame_id != m.frame_id:
         reference = None
-    fig, ax = plt.subplots(figsize=(9, 7), dpi=130)
+    fig = Figure(figsize=(9, 7), dpi=130)
+    FigureCanvasAgg(fig)  # drawn off-screen: no pyplot, no global backend switch
+    ax = fig.add_subplot()
     handles = []
     if reference is not None and len(reference):
         ax.add_collection(LineCollection(np.stack([reference.starts, reference.ends], axis=1),
@@ -100,8 +100,5 @@ def plot_segment_map(m: LineMap, path: str | os.PathLike[str],
         ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8,
                   frameon=False)
     fig.tight_layout()
-    try:
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, format="png", bbox_inches="tight")
-    finally:
-        plt.close(fig)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", bbox_inches="tight")

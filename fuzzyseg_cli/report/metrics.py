@@ -4,7 +4,7 @@ All poses are planar ``(x [m], y [m], yaw [rad])`` in frame ``map``; stamps are 
 nanoseconds since the epoch. The numeric functions take and return arrays and never do
 I/O; only :func:`read_tum` and :func:`write_tum` touch files.
 
-Conventions of :func:`run_metrics` (the CONTRACT "Reports" run record):
+Conventions of :func:`run_metrics` (docs/formats.md "Reports" run record):
 
 * **Log start** is ``run.run_info.log_start_ns`` when the localizer recorded it, else the
   stamp of the first estimate. ``convergence_time_s`` counts from there.
@@ -251,7 +251,7 @@ def _clean(v: float | None) -> float | None:
 
 
 def run_metrics(run: LocalizationRun, log_duration_s: float | None = None) -> dict:
-    """The CONTRACT "Reports" run record of ``run`` (see the module docstring for conventions).
+    """The docs/formats.md "Reports" run record of ``run`` (conventions: module docstring).
 
     Keys: ``name``, ``converged``, ``convergence_time_s`` [s], ``position_error_m``
     {max, mean, rmse, p95} [m], ``heading_error_deg`` {…} [°], ``box_containment`` (0–1),

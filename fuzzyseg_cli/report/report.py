@@ -1,6 +1,6 @@
 """The report folder: ``metrics.json``, ``trajectory.png``, ``errors.png`` and ``report.md``.
 
-``metrics.json`` is ``{"runs": [...], "compare": [...]}``: one CONTRACT run record per
+``metrics.json`` is ``{"runs": [...], "compare": [...]}``: one docs/formats.md run record per
 localization run (:func:`metrics.run_metrics`) and, for each ``--compare NAME=FILE.tum``
 trajectory, the same keys computed against the *first* run's ground truth
 (:func:`metrics.track_metrics`); ``compare`` is empty when that run has no ground truth.

@@ -1,4 +1,4 @@
-"""Fuzzy segments from a log's laser scans and sonar readings (SPEC §2–3).
+"""Fuzzy segments from a log's laser scans and sonar readings (docs/method.md §2–3).
 
 ``fit.py`` holds :class:`FuzzySegments`, the eigenvector fit and the uncertainty
 trapezoids; ``laser.py`` and ``sonar.py`` the two extractors. :func:`scan_segments` and

@@ -101,7 +101,7 @@ def iterative_end_point_fit(points: np.ndarray, delta_max: float,
 
 
 # --------------------------------------------------------------------------------------
-# Fuzzy segments from points (SPEC §2)
+# Fuzzy segments from points (docs/method.md §2)
 
 _T_DOF_MAX = 4096
 # Student-t quantiles for the 0.68 (core) and 0.95 (support) intervals, index = dof;
@@ -120,7 +120,7 @@ def fit_group(xs: np.ndarray, ys: np.ndarray, i0: int, i1: int) -> tuple:
     on the line. ``s`` is the regression standard error of the offset measured at the
     origin: ``σ·sqrt(1/k + t_c²/S_tt)`` with ``σ = sqrt(λ_min/(k − 2))``, ``t_c`` the
     position of the centroid along the line from the foot of the normal and ``S_tt = λ_max``
-    the spread of the points along the line. It is SPEC's ``σ/sqrt(k)`` when the centroid
+    the spread of the points along the line. It is the paper's ``σ/sqrt(k)`` when the centroid
     lies at the foot of the normal, and adds what the orientation error does to ρ when
     the points lie off to one side (a wall seen obliquely), which ``σ/sqrt(k)`` misses.
     """

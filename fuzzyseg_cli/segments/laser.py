@@ -1,4 +1,4 @@
-"""Fuzzy segments from one laser scan (SPEC §3.1), in ``base_link``.
+"""Fuzzy segments from one laser scan (docs/method.md §3.1), in ``base_link``.
 
 1. Drop invalid ranges; split the scan into runs where consecutive points are further
    apart than the adaptive breakpoint distance of Borges & Aldon (2004),

@@ -1,4 +1,4 @@
-"""Fuzzy segments from a ring of sonar transducers (SPEC §3.2), in the ``odom`` frame.
+"""Fuzzy segments from a ring of sonar transducers (docs/method.md §3.2), in the ``odom`` frame.
 
 A buffer of ``n`` transducers × ``m`` readings. Each valid reading (below the range
 threshold) becomes the point on the transducer's axis at the measured range, in the
@@ -37,12 +37,12 @@ from .fit import fuzzy_segment_from_points
 
 def group_readings(points: np.ndarray, delta_max: float, gap: int, ang: float,
                    min_points: int, chord: bool = True) -> list[np.ndarray]:
-    """The grouping walk of SPEC §3.2 over ordered points (N, 2) [m] of one transducer.
+    """The grouping walk of docs/method.md §3.2 over ordered points (N, 2) [m] of one transducer.
 
     ``delta_max`` [m], ``gap`` (max consecutive outliers), ``ang`` [rad]. Returns the
     index arrays of the candidate sets with at least ``min_points`` points, in order.
 
-    The direction test, from the third point on: with ``chord=False`` (SPEC literally)
+    The direction test, from the third point on: with ``chord=False`` (the paper's test)
     the step ``P_u → o_i`` must turn by less than ``ang`` from the step ``P_{u−1} → P_u``;
     with ``chord=True`` the direction ``P_w → o_i`` must differ by less than ``ang`` from
     the candidate's chord ``P_1 → P_u``, where ``P_w`` is the latest member at least

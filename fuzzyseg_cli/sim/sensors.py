@@ -4,7 +4,7 @@ Everything is batched ray casting against all segments of a line map (a compiled
 numba kernel, cached). Poses are ``(x, y, yaw)`` in ``map``; sensor mounts ``(x, y, yaw)`` in
 ``base_link``; ranges in metres.
 
-Materials (CONTRACT): the laser passes through ``glass`` and gets no return from ``dark``;
+Materials (docs/formats.md): the laser passes through ``glass`` and gets no return from ``dark``;
 sonar echoes from every material, but only where the incidence allows a direct echo.
 """
 

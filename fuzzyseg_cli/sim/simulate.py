@@ -60,33 +60,81 @@ def simulate(world: LineMap, config: SimConfig, route: np.ndarray | None = None,
     the last, which may end the log early), or ``None`` for an automatic tour whose start
     is drawn from ``config.seed``. ``progress(done, total)`` is called as the work advances.
     ``world_name`` is recorded in the ``fuzzyseg.sim`` metadata.
+
+    Four phases, each with its own random stream: the route and the drive along it (the
+    true motion), wheel odometry, the laser, the sonar ring.
     """
     _check(config)
     streams = [np.random.default_rng(s) for s in np.random.SeedSequence(config.seed).spawn(6)]
     rng_route, rng_slip, rng_enc, rng_laser, rng_sonar, rng_mp = streams
-    dt = 1.0 / config.sim_rate
-    step_ns = int(round(1e9 / config.sim_rate))
     n_steps = int(round(config.duration * config.sim_rate))
-    total_work = 2 * n_steps
+    work = _Work(progress, 2 * n_steps)
+    follower, start = _plan_route(world, config, route, rng_route)
+    truth, twist, kin = _drive(follower, start, config, n_steps, rng_slip, work)
+    odom, gt = _odometry(truth, twist, kin, config, rng_enc)
+    scans = _laser(world, truth, config, rng_laser, work, n_steps)
+    sonar = _sonar(world, truth, config, rng_sonar, rng_mp)
+    work(work.total)
+    meta = {"world": world_name, "seed": str(config.seed),
+            "duration_s": f"{(len(truth) - 1) * (1.0 / config.sim_rate):.3f}",
+            "route": "auto" if route is None else "waypoints",
+            "route_length_m": f"{follower.total:.2f}",
+            "start_pose": " ".join(f"{v:.6f}" for v in truth[0]),
+            "robot": "skid-steer (ATRV Jr-like)",
+            "laser": f"{config.laser_beams} beams over {config.laser_fov_deg:g} deg, "
+                     f"{config.laser_rate:g} Hz",
+            "sonar": f"{len(sonar.mounts)} transducers, {config.sonar_cone_deg:g} deg cone, "
+                     f"{config.sonar_rate:g} Hz each"}
+    meta.update({f"sim.{k}": str(v) for k, v in dataclasses.asdict(config).items()})
+    return Log(odom=odom, scans=scans, sonar=sonar, ground_truth=gt, line_map=world,
+               metadata={"fuzzyseg.sim": meta})
+
+
+class _Work:
+    """Progress over the simulation's work units (``progress(done, total)`` or nothing)."""
+
+    def __init__(self, progress: Callable[[int, int], None] | None, total: int) -> None:
+        self.progress, self.total = progress, total
+
+    def __call__(self, done: int) -> None:
+        if self.progress is not None:
+            self.progress(done, self.total)
+
+
+def _stamps(steps: np.ndarray, config: SimConfig) -> np.ndarray:
+    """Stamps [ns] of simulation steps."""
+    return EPOCH_NS + steps.astype(np.int64) * int(round(1e9 / config.sim_rate))
+
+
+def _plan_route(world: LineMap, config: SimConfig, route: np.ndarray | None,
+                rng: np.random.Generator) -> tuple[route_mod.PathFollower, tuple]:
+    """The path follower and the start pose (x, y, yaw) in ``map``."""
     grid = route_mod.planning_grid(world, config)
     if route is None:
-        path = route_mod.auto_route(world, config, rng_route,
+        path = route_mod.auto_route(world, config, rng,
                                     config.duration * config.v_max * 1.2 + 10.0, grid)
-        yaw0 = float(rng_route.uniform(-math.pi, math.pi))
+        yaw0 = float(rng.uniform(-math.pi, math.pi))
     else:
         path = route_mod.plan_route(world, config, route, grid)
         d = path[1] - path[0]
         yaw0 = math.atan2(d[1], d[0])
-    follower = route_mod.PathFollower(path, config, grid)
+    return route_mod.PathFollower(path, config, grid), (float(path[0, 0]), float(path[0, 1]),
+                                                        yaw0)
 
-    # --- motion, closed loop on the true pose
+
+def _drive(follower: route_mod.PathFollower, start: tuple, config: SimConfig, n_steps: int,
+           rng: np.random.Generator, work: _Work) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The true motion, closed loop on the true pose, until the route or the time ends:
+    poses (n + 1, 3) in ``map``, the true twist (n, 3) (forward, lateral [m/s], yaw rate
+    [rad/s]) and the kinematic (commanded to the wheels) v, w (n, 2) of each step."""
+    dt = 1.0 / config.sim_rate
     slip = robot.slip_process(n_steps, dt, config.slip_mean, config.slip_std, config.slip_tau,
-                              rng_slip)
+                              rng)
     ctrl_every = int(round(config.sim_rate / config.control_rate))
     truth = np.empty((n_steps + 1, 3))
-    twist = np.zeros((n_steps, 3))  # true forward, lateral [m/s], yaw rate [rad/s]
-    kin = np.zeros((n_steps, 2))  # kinematic (commanded to the wheels) v, w
-    pose = (float(path[0, 0]), float(path[0, 1]), yaw0)
+    twist = np.zeros((n_steps, 3))
+    kin = np.zeros((n_steps, 2))
+    pose = start
     truth[0] = pose
     v_k = w_k = 0.0
     v_cmd = w_cmd = 0.0
@@ -99,8 +147,8 @@ def simulate(world: LineMap, config: SimConfig, route: np.ndarray | None = None,
                 last = i
                 break
             v_cmd, w_cmd = follower.command(pose)
-            if progress is not None and i % (ctrl_every * 100) == 0:
-                progress(i, total_work)
+            if i % (ctrl_every * 100) == 0:
+                work(i)
         v_k = robot.limit_rate(v_k, v_cmd, dv)
         w_k = robot.limit_rate(w_k, w_cmd, dw)
         vx, vy, w = robot.true_twist(v_k - half * w_k, v_k + half * w_k, config.track,
@@ -111,26 +159,35 @@ def simulate(world: LineMap, config: SimConfig, route: np.ndarray | None = None,
         kin[i] = (v_k, w_k)
     if last < 10:
         raise FuzzysegError("simulation: the route ended before the robot moved")
-    truth, twist, kin = truth[:last + 1], twist[:last], kin[:last]
-    n = last
+    return truth[:last + 1], twist[:last], kin[:last]
 
-    # --- wheel odometry: the differential-drive model on measured wheel speeds
+
+def _odometry(truth: np.ndarray, twist: np.ndarray, kin: np.ndarray, config: SimConfig,
+              rng: np.random.Generator) -> tuple[PoseTrack, PoseTrack]:
+    """Wheel odometry (the differential-drive model on measured wheel speeds, ``odom``) and
+    the ground truth (``map``), both at ``odom_rate``."""
+    n = len(kin)
+    dt = 1.0 / config.sim_rate
     v_left, v_right = robot.wheel_speeds(kin[:, 0], kin[:, 1], config.track)
-    scale = 1.0 + config.wheel_scale_std * rng_enc.standard_normal(2)
-    ml, mr = robot.measured_wheel_speeds(v_left, v_right, scale, config.encoder_noise, rng_enc)
+    scale = 1.0 + config.wheel_scale_std * rng.standard_normal(2)
+    ml, mr = robot.measured_wheel_speeds(v_left, v_right, scale, config.encoder_noise, rng)
     v_odo, w_odo = robot.odometry_twist(ml, mr, config.track, config.odom_slip)
     odo = robot.integrate_track(np.zeros(3), v_odo, w_odo, dt)
-
     every = int(round(config.sim_rate / config.odom_rate))
     pub = np.arange(0, n + 1, every)
-    stamps = EPOCH_NS + pub.astype(np.int64) * step_ns
+    stamps = _stamps(pub, config)
     vel_idx = np.clip(pub - 1, 0, n - 1)  # the velocity of the step that ended at the stamp
     odom = PoseTrack(stamps, np.column_stack([odo[pub, :2], wrap_angle(odo[pub, 2])]), "odom",
                      "base_link", np.column_stack([v_odo[vel_idx], w_odo[vel_idx]]))
     gt = PoseTrack(stamps.copy(), np.column_stack([truth[pub, :2], wrap_angle(truth[pub, 2])]),
                    "map", "base_link", np.column_stack([twist[vel_idx, 0], twist[vel_idx, 2]]))
+    return odom, gt
 
-    # --- laser, in batches of scans
+
+def _laser(world: LineMap, truth: np.ndarray, config: SimConfig, rng: np.random.Generator,
+           work: _Work, n_steps: int) -> LaserScans:
+    """The laser's scans along the true path, ray cast in batches of scans."""
+    n = len(truth) - 1
     mount = np.asarray(config.laser_mount, dtype=float)
     fov = math.radians(config.laser_fov_deg)
     angles = sensors.laser_angles(config.laser_beams, fov)
@@ -142,16 +199,18 @@ def simulate(world: LineMap, config: SimConfig, route: np.ndarray | None = None,
         clean = sensors.laser_ranges(world, sensors.sensor_poses(truth[idx], mount), angles,
                                      config.laser_range_max)
         ranges[lo:lo + batch] = sensors.add_laser_noise(
-            clean, rng_laser, config.laser_noise, config.laser_dropout,
+            clean, rng, config.laser_noise, config.laser_dropout,
             config.laser_range_min, config.laser_range_max)
-        if progress is not None:
-            progress(n_steps + int(0.7 * n_steps * min(lo + batch, len(scan_idx))
-                                   / len(scan_idx)), total_work)
-    scans = LaserScans(EPOCH_NS + scan_idx.astype(np.int64) * step_ns, ranges,
-                       float(angles[0]), float(angles[1] - angles[0]), config.laser_range_min,
-                       config.laser_range_max, mount.copy(), "laser")
+        work(n_steps + int(0.7 * n_steps * min(lo + batch, len(scan_idx)) / len(scan_idx)))
+    return LaserScans(_stamps(scan_idx, config), ranges, float(angles[0]),
+                      float(angles[1] - angles[0]), config.laser_range_min,
+                      config.laser_range_max, mount.copy(), "laser")
 
-    # --- sonar: groups of interleaved transducers fire in turn
+
+def _sonar(world: LineMap, truth: np.ndarray, config: SimConfig, rng: np.random.Generator,
+           rng_multipath: np.random.Generator) -> SonarReadings:
+    """The sonar ring along the true path: groups of interleaved transducers fire in turn."""
+    n = len(truth) - 1
     mounts = sensors.sonar_mounts()
     fire_every = int(round(config.sim_rate / (config.sonar_rate * config.sonar_groups)))
     fire_idx = np.arange(0, n + 1, fire_every)
@@ -166,25 +225,9 @@ def simulate(world: LineMap, config: SimConfig, route: np.ndarray | None = None,
         poses[sel] = sensors.sensor_poses(truth[f_step[sel]], mounts[j])
     clean = sensors.sonar_ranges(world, poses, math.radians(config.sonar_cone_deg),
                                  config.sonar_rays, math.radians(config.sonar_incidence_deg),
-                                 config.sonar_range_max, config.sonar_multipath, rng_mp)
-    sonar = SonarReadings(EPOCH_NS + f_step.astype(np.int64) * step_ns, f_sensor.astype(np.int64),
-                          sensors.add_sonar_noise(clean, rng_sonar, config.sonar_noise,
-                                                  config.sonar_range_min, config.sonar_range_max),
-                          mounts, math.radians(config.sonar_cone_deg), config.sonar_range_min,
-                          config.sonar_range_max)
-    if progress is not None:
-        progress(total_work, total_work)
-
-    meta = {"world": world_name, "seed": str(config.seed),
-            "duration_s": f"{n * dt:.3f}",
-            "route": "auto" if route is None else "waypoints",
-            "route_length_m": f"{follower.total:.2f}",
-            "start_pose": " ".join(f"{v:.6f}" for v in truth[0]),
-            "robot": "skid-steer (ATRV Jr-like)",
-            "laser": f"{config.laser_beams} beams over {config.laser_fov_deg:g} deg, "
-                     f"{config.laser_rate:g} Hz",
-            "sonar": f"{len(mounts)} transducers, {config.sonar_cone_deg:g} deg cone, "
-                     f"{config.sonar_rate:g} Hz each"}
-    meta.update({f"sim.{k}": str(v) for k, v in dataclasses.asdict(config).items()})
-    return Log(odom=odom, scans=scans, sonar=sonar, ground_truth=gt, line_map=world,
-               metadata={"fuzzyseg.sim": meta})
+                                 config.sonar_range_max, config.sonar_multipath, rng_multipath)
+    return SonarReadings(_stamps(f_step, config), f_sensor.astype(np.int64),
+                         sensors.add_sonar_noise(clean, rng, config.sonar_noise,
+                                                 config.sonar_range_min, config.sonar_range_max),
+                         mounts, math.radians(config.sonar_cone_deg), config.sonar_range_min,
+                         config.sonar_range_max)

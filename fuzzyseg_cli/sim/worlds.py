@@ -1,7 +1,7 @@
-"""The shipped simulation worlds: line maps in the CONTRACT format (package data).
+"""The shipped simulation worlds: line maps in the docs/formats.md format (package data).
 
 ``office`` (12.5 × 9.1 m) and ``corridor`` (15.3 × 42.6 m) follow the paper's two
-experiments (SPEC §6); ``lab`` (20 × 14 m, diagonal walls, rotated benches) is a third
+experiments (docs/method.md §6); ``lab`` (20 × 14 m, diagonal walls, rotated benches) is a third
 layout for testing generalisation. Coordinates in metres, frame ``map``.
 """
 

@@ -1,4 +1,4 @@
-"""The type store: fuzzyseg_msgs as CONTRACT defines them, and embedded schema text."""
+"""The type store: fuzzyseg_msgs as docs/formats.md defines them, and embedded schema text."""
 
 import numpy as np
 import pytest

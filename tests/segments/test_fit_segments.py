@@ -1,4 +1,4 @@
-"""One fuzzy segment from points, and moving segments between frames (SPEC §2)."""
+"""One fuzzy segment from points, and moving segments between frames (docs/method.md §2)."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Laser fuzzy segments on synthetic scans of known walls (SPEC §2, §3.1)."""
+"""Laser fuzzy segments on synthetic scans of known walls (docs/method.md §2, §3.1)."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Sonar ring buffer and grouping (SPEC §3.2) on synthetic wall traces."""
+"""Sonar ring buffer and grouping (docs/method.md §3.2) on synthetic wall traces."""
 
 import numpy as np
 import pytest
