@@ -288,31 +288,102 @@ def map_cmd(log_path: str | None, poses: str, from_grid: str | None, sensors: st
         _say(quiet, f"wrote {plot}")
 
 
+def batch_options(f: Callable) -> Callable:
+    """--jobs, --scheduler and --force of the commands that run many logs (docs/scale.md)."""
+    f = click.option("--force", is_flag=True,
+                     help="Redo results already made from the same input, parameters and "
+                          "version.")(f)
+    f = click.option("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                     help="Run on the workers of this Dask scheduler (paths must be reachable "
+                          "by every worker).")(f)
+    f = click.option("--jobs", "-j", "n_jobs", type=int, default=None, metavar="N",
+                     help="Run on N worker processes of this machine [serial].")(f)
+    return f
+
+
+def _run_spec(map_path: str | None, use: tuple[str, ...], cfg, scan_topic: str,  # noqa: ANN001
+              odom_topic: str, sonar_topic: str, base_frame: str):  # noqa: ANN202
+    from .batch import RunSpec
+    line_map = None
+    if map_path:
+        from .io.rosmap import load_map
+        line_map = load_map(map_path)
+    topics_ = (("scan_topic", scan_topic), ("odom_topic", odom_topic),
+               ("sonar_topic", sonar_topic), ("base_frame", base_frame))
+    return RunSpec(cfg, use, topics_, line_map)
+
+
+def _run_batch(jobs: list, n_jobs: int | None, scheduler: str | None, quiet: bool,
+               as_json: bool):  # noqa: ANN202
+    """Run a batch (fuzzyseg_cli.batch): a line per log as it ends, errors on stderr."""
+    from . import batch
+
+    def show(o: batch.Outcome) -> None:
+        if o.status == batch.FAILED:
+            click.echo(f"fuzzyseg: error: {batch.describe(o)}", err=True)
+        elif not as_json:
+            _say(quiet, batch.describe(o))
+
+    result = batch.run_jobs(jobs, workers=n_jobs, scheduler=scheduler, on_outcome=show)
+    if as_json:
+        click.echo(json.dumps({"summary": batch.summary(result),
+                               "runs": [batch.outcome_dict(o) for o in result.outcomes]},
+                              indent=1))
+    elif not quiet or result.failed or result.interrupted:
+        click.echo(batch.summary(result), err=quiet)
+    return result
+
+
+def _end_batch(result) -> None:  # noqa: ANN001
+    if result.interrupted:
+        raise KeyboardInterrupt
+    if result.failed:
+        raise FuzzysegError(f"{result.failed} of {len(result.outcomes)} logs failed")
+
+
 @cli.command()
-@click.argument("log_path", metavar="LOG")
+@click.argument("log_paths", nargs=-1, required=True, metavar="LOG [LOG ...]")
 @click.option("--map", "map_path", type=str, default=None,
               help="Line map JSON or ROS map YAML [the log's map.json attachment].")
 @click.option("--sensors", default="laser,sonar", show_default=True, help="Sensors to use.")
 @click.option("--out", "-o", type=str, default=None,
-              help="Output MCAP [logs/<stem>.localized.mcap].")
+              help="Output MCAP of a single log [logs/<stem>.localized.mcap].")
+@click.option("--out-dir", type=str, default=None, metavar="DIR",
+              help="With several logs: DIR/<stem>.localized.mcap each [logs].")
 @click.option("--json", "as_json", is_flag=True, help="Print the run summary as JSON.")
+@batch_options
 @topics
 @common
-def localize(log_path: str, map_path: str | None, sensors: str, out: str | None, as_json: bool,
-             scan_topic: str, odom_topic: str, sonar_topic: str, base_frame: str,
+def localize(log_paths: tuple[str, ...], map_path: str | None, sensors: str, out: str | None,
+             out_dir: str | None, as_json: bool, n_jobs: int | None, scheduler: str | None,
+             force: bool, scan_topic: str, odom_topic: str, sonar_topic: str, base_frame: str,
              config_path: str | None, sets: tuple[str, ...], quiet: bool) -> None:
     """Global localization on the 2½-D fuzzy possibility grid, from total ignorance.
 
     Writes /estimate, /localization, /belief (≤ 1 Hz) and a copy of /ground_truth.
+    Several logs (or --out-dir, --jobs, --scheduler) run as a batch: a failed log does not
+    stop the others, results already made from the same input, parameters and version are
+    skipped, and the command ends with a summary (docs/scale.md).
 
     \b
     Examples:
       fuzzyseg localize logs/office-seed0.mcap
       fuzzyseg localize logs/office-seed0.mcap --sensors laser --out logs/laser-only.localized.mcap
       fuzzyseg localize bag_folder/ --map floor.yaml --set grid.cell_size=0.05
+      fuzzyseg localize fleet/*.mcap --out-dir results --jobs 2
+      fuzzyseg localize /shared/day/*.mcap --out-dir /shared/out --scheduler tcp://head:8786
     """
     cfg = load_config(config_path, sets)
     use = sensor_names(sensors, "--sensors")
+    if len(log_paths) > 1 or out_dir or n_jobs is not None or scheduler:
+        if out:
+            raise FuzzysegError("--out names one result; with several logs give --out-dir DIR")
+        from .batch import localize_jobs
+        spec = _run_spec(map_path, use, cfg, scan_topic, odom_topic, sonar_topic, base_frame)
+        jobs = localize_jobs(log_paths, out_dir or LOGS, spec, force)
+        _end_batch(_run_batch(jobs, n_jobs, scheduler, quiet, as_json))
+        return
+    log_path = log_paths[0]
     from .io.results import write_results
     from .localize import localize as run_localization
 
@@ -346,6 +417,48 @@ def localize(log_path: str, map_path: str | None, sensors: str, out: str | None,
     _say(quiet, f"wrote {target}: {len(est)} cycles, {conv_text}, "
                 f"{summary['ms_per_cycle']:.1f} ms/cycle, "
                 f"{summary['realtime_factor'] or 0:.0f}x real time")
+
+
+@cli.command()
+@click.argument("log_paths", nargs=-1, required=True, metavar="LOG [LOG ...]")
+@click.option("--out", "-o", type=str, required=True, metavar="DIR",
+              help="Output folder: sweep.csv, sweep.md, a figure per swept parameter, runs/.")
+@click.option("--map", "map_path", type=str, default=None,
+              help="Line map JSON or ROS map YAML [each log's map.json attachment].")
+@click.option("--sensors", default="laser,sonar", show_default=True, help="Sensors to use.")
+@click.option("--json", "as_json", is_flag=True, help="Print the runs as JSON.")
+@batch_options
+@topics
+@common
+def sweep(log_paths: tuple[str, ...], out: str, map_path: str | None, sensors: str,
+          as_json: bool, n_jobs: int | None, scheduler: str | None, force: bool,
+          scan_topic: str, odom_topic: str, sonar_topic: str, base_frame: str,
+          config_path: str | None, sets: tuple[str, ...], quiet: bool) -> None:
+    """Localize every log with every combination of parameter values, and score each run.
+
+    A --set with several comma-separated values is swept (tuple values in brackets); one
+    with a single value holds for every run. Writes DIR/sweep.csv (one row per log and
+    setting), DIR/sweep.md, DIR/sweep-<parameter>.png and the results in DIR/runs/.
+
+    \b
+    Examples:
+      fuzzyseg sweep logs/a.mcap logs/b.mcap --set grid.cell_size=0.1,0.15 --out logs/sweep
+      fuzzyseg sweep logs/*.mcap --set grid.update_min_d=0.05,0.1,0.2 \\
+          --set grid.outlier_gate=0.3,0.5 --jobs 2 --out logs/gate
+    """
+    from .batch import sweep_jobs, sweep_settings
+    from .report.sweep import write_sweep
+
+    fixed, settings = sweep_settings(config_path, sets)
+    use = sensor_names(sensors, "--sensors")
+    spec = _run_spec(map_path, use, load_config(config_path, fixed), scan_topic, odom_topic,
+                     sonar_topic, base_frame)
+    jobs = sweep_jobs(log_paths, out, spec, config_path, fixed, settings, force)
+    result = _run_batch(jobs, n_jobs, scheduler, quiet, as_json)
+    written = write_sweep(out, [name for name, _ in settings[0]], result.outcomes)
+    if not as_json:
+        _say(quiet, "wrote " + ", ".join(str(p) for p in written))
+    _end_batch(result)
 
 
 @cli.command()

@@ -33,6 +33,7 @@ from ..errors import FuzzysegError
 from ..geometry import compose, interpolate_track, relative, transform_points, wrap_angle
 from ..io.atomic import atomic_path
 from ..io.files import read_text
+from ..linemap import LineMap
 from ..records import LaserScans, LocalizationRun, PoseTrack
 
 TWO_PI = 2.0 * math.pi
@@ -53,6 +54,59 @@ def scan_points(scans: LaserScans, i: int, pose: np.ndarray) -> np.ndarray:
     local = np.stack([r[ok] * np.cos(a), r[ok] * np.sin(a)], axis=-1)
     return transform_points(compose(np.asarray(pose, float), np.asarray(scans.mount, float)),
                             local)
+
+
+SCAN_FIT_NEAR_M = 0.10  # m, a return this close to a map segment "fits" (within_10cm)
+_SCAN_FIT_CHUNK = 1 << 20  # point-segment pairs computed at a time
+
+
+def distance_to_segments(points: np.ndarray, starts: np.ndarray, ends: np.ndarray
+                         ) -> np.ndarray:
+    """Distance [m] from each of ``points`` (K, 2) to the nearest segment ``starts[i] →
+    ends[i]`` (S, 2), all in one frame -> (K,); ``inf`` when there is no segment."""
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    a = np.asarray(starts, dtype=float).reshape(-1, 2)
+    d = np.asarray(ends, dtype=float).reshape(-1, 2) - a
+    out = np.full(len(p), np.inf)
+    if len(a) == 0 or len(p) == 0:
+        return out
+    dd = np.maximum((d * d).sum(axis=1), 1e-18)
+    step = max(1, _SCAN_FIT_CHUNK // len(a))
+    for k in range(0, len(p), step):
+        q = p[k:k + step, None, :] - a[None, :, :]  # (k, S, 2)
+        t = np.clip((q * d[None]).sum(axis=2) / dd[None], 0.0, 1.0)
+        r = q - t[..., None] * d[None]
+        out[k:k + step] = np.sqrt((r * r).sum(axis=2).min(axis=1))
+    return out
+
+
+def scan_fit(scans: LaserScans | None, stamps_ns: np.ndarray, poses: np.ndarray,
+             converged: np.ndarray, line_map: LineMap | None) -> dict:
+    """How well the scans fit the map through the estimates: a score without ground truth.
+
+    Every scan whose stamp is an estimate's stamp (one cycle per scan), from the first
+    converged estimate to the end, has its valid returns (:func:`scan_points`) projected
+    through that estimate and the laser mount into ``map``; each point's distance to the
+    nearest segment of ``line_map`` is taken. Returns ``median_m``, ``p90_m`` [m],
+    ``within_10cm`` (share of points within :data:`SCAN_FIT_NEAR_M`) and ``scans`` (used);
+    values ``None`` (``scans`` 0) without scans, map or convergence.
+    """
+    empty = {"median_m": None, "p90_m": None, "within_10cm": None, "scans": 0}
+    conv = np.flatnonzero(np.asarray(converged, dtype=bool))
+    if scans is None or len(scans) == 0 or line_map is None or len(line_map) == 0 or not len(conv):
+        return empty
+    st = np.asarray(stamps_ns, dtype=np.int64)[conv[0]:]
+    ps = np.asarray(poses, dtype=float).reshape(-1, 3)[conv[0]:]
+    scan_st = np.asarray(scans.stamps_ns, dtype=np.int64)
+    j = np.clip(np.searchsorted(scan_st, st), 0, len(scan_st) - 1)
+    use = (scan_st[j] == st) & np.isfinite(ps).all(axis=1)
+    pts = [scan_points(scans, int(jj), pose) for jj, pose in zip(j[use], ps[use], strict=True)]
+    pts = np.vstack(pts) if pts else np.zeros((0, 2))
+    if len(pts) == 0:
+        return {**empty, "scans": int(use.sum())}
+    dist = distance_to_segments(pts, line_map.starts, line_map.ends)
+    return {"median_m": float(np.median(dist)), "p90_m": float(np.percentile(dist, 90)),
+            "within_10cm": float(np.mean(dist <= SCAN_FIT_NEAR_M)), "scans": int(use.sum())}
 
 
 def interpolate_poses(track: PoseTrack, stamps_ns: np.ndarray) -> np.ndarray:
