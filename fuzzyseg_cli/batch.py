@@ -515,12 +515,12 @@ def describe(o: Outcome) -> str:
     return o.message if o.message.startswith(o.log) else f"{o.log}: {o.message}"
 
 
-def summary(result: BatchResult) -> str:
+def summary(result: BatchResult, noun: str = "log") -> str:
     """``3 logs: 2 done, 0 up to date, 1 failed, 0 interrupted in 12.3 s on 2 workers``."""
     n = len(result.outcomes)
     parts = ", ".join(f"{result.count(s)} {s}" for s in (DONE, SKIPPED, FAILED, INTERRUPTED))
     where = f"{result.workers} worker{'s' if result.workers != 1 else ''}"
-    return f"{n} log{'s' if n != 1 else ''}: {parts} in {result.wall_s:.1f} s on {where}"
+    return f"{n} {noun}{'s' if n != 1 else ''}: {parts} in {result.wall_s:.1f} s on {where}"
 
 
 def outcome_dict(o: Outcome) -> dict:

@@ -314,7 +314,7 @@ def _run_spec(map_path: str | None, use: tuple[str, ...], cfg, scan_topic: str, 
 
 
 def _run_batch(jobs: list, n_jobs: int | None, scheduler: str | None, quiet: bool,
-               as_json: bool):  # noqa: ANN202
+               as_json: bool, noun: str = "log"):  # noqa: ANN202
     """Run a batch (fuzzyseg_cli.batch): a line per log as it ends, errors on stderr."""
     from . import batch
 
@@ -326,19 +326,19 @@ def _run_batch(jobs: list, n_jobs: int | None, scheduler: str | None, quiet: boo
 
     result = batch.run_jobs(jobs, workers=n_jobs, scheduler=scheduler, on_outcome=show)
     if as_json:
-        click.echo(json.dumps({"summary": batch.summary(result),
+        click.echo(json.dumps({"summary": batch.summary(result, noun),
                                "runs": [batch.outcome_dict(o) for o in result.outcomes]},
                               indent=1))
     elif not quiet or result.failed or result.interrupted:
-        click.echo(batch.summary(result), err=quiet)
+        click.echo(batch.summary(result, noun), err=quiet)
     return result
 
 
-def _end_batch(result) -> None:  # noqa: ANN001
+def _end_batch(result, noun: str = "log") -> None:  # noqa: ANN001
     if result.interrupted:
         raise KeyboardInterrupt
     if result.failed:
-        raise FuzzysegError(f"{result.failed} of {len(result.outcomes)} logs failed")
+        raise FuzzysegError(f"{result.failed} of {len(result.outcomes)} {noun}s failed")
 
 
 @cli.command()
@@ -454,11 +454,11 @@ def sweep(log_paths: tuple[str, ...], out: str, map_path: str | None, sensors: s
     spec = _run_spec(map_path, use, load_config(config_path, fixed), scan_topic, odom_topic,
                      sonar_topic, base_frame)
     jobs = sweep_jobs(log_paths, out, spec, config_path, fixed, settings, force)
-    result = _run_batch(jobs, n_jobs, scheduler, quiet, as_json)
+    result = _run_batch(jobs, n_jobs, scheduler, quiet, as_json, "run")
     written = write_sweep(out, [name for name, _ in settings[0]], result.outcomes)
     if not as_json:
         _say(quiet, "wrote " + ", ".join(str(p) for p in written))
-    _end_batch(result)
+    _end_batch(result, "run")
 
 
 @cli.command()
