@@ -482,7 +482,7 @@ def report(results: tuple[str, ...], out: str | None, compare: tuple[str, ...], 
     """
     from .io.results import read_results
     from .report.metrics import read_tum
-    from .report.report import make_report
+    from .report.report import make_report, report_files
 
     paths = [Path(p) for p in results] or sorted(LOGS.glob("*.localized.mcap"))
     if not paths:
@@ -500,7 +500,7 @@ def report(results: tuple[str, ...], out: str | None, compare: tuple[str, ...], 
     if as_json:
         click.echo(json.dumps(metrics, indent=1))
         return
-    _say(quiet, f"wrote {target}/metrics.json, trajectory.png, errors.png, report.md")
+    _say(quiet, f"wrote {target}/" + ", ".join(report_files(len(runs))))
     for r in metrics["runs"]:
         if r["converged"] and r["position_error_m"]["mean"] is not None:
             pe, he = r["position_error_m"], r["heading_error_deg"]

@@ -14,7 +14,8 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 
-RUN_METADATA = "fuzzyseg.run"
+from .results import RUN_METADATA
+
 _CHUNK = 1 << 20  # bytes read at a time while hashing
 
 

@@ -1,4 +1,5 @@
-"""The report folder: ``metrics.json``, ``trajectory.png``, ``errors.png`` and ``report.md``.
+"""The report folder: ``metrics.json``, ``trajectory.png``, ``errors.png`` and ``report.md``
+(more than :data:`many.MAX_PANELS` runs: ``runs.png`` instead of the two per-run figures).
 
 ``metrics.json`` is ``{"runs": [...], "compare": [...]}``: one docs/formats.md run record per
 localization run (:func:`metrics.run_metrics`) and, for each ``--compare NAME=FILE.tum``
@@ -16,6 +17,7 @@ from pathlib import Path
 from ..errors import FuzzysegError
 from ..io.atomic import write_text_atomic
 from ..records import LocalizationRun, PoseTrack
+from .many import MAX_PANELS, plot_runs, render_many, summary_table
 from .metrics import RPE_DELTA_S, run_metrics, track_metrics
 from .plots import plot_errors, plot_trajectory
 
@@ -135,8 +137,22 @@ def make_report(runs: list[LocalizationRun], out_dir: str | os.PathLike[str],
         compare_records = [track_metrics(name, track, truth) for name, track in compare.items()]
     metrics = {"runs": records, "compare": compare_records}
     write_text_atomic(out / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n")
+    notes = _notes(runs, records, compare_records, compare)
+    if len(runs) > MAX_PANELS:  # a table and statistics, no per-run panels
+        plot_runs(records, out / "runs.png")
+        write_text_atomic(out / "report.md", render_many(records, notes))
+        return metrics
     plot_trajectory(runs, out / "trajectory.png", compare)
     plot_errors(runs, out / "errors.png")
-    notes = _notes(runs, records, compare_records, compare)
-    write_text_atomic(out / "report.md", render_markdown(records, compare_records, notes))
+    text = render_markdown(records, compare_records, notes)
+    if len(runs) > 1:
+        text += "\n".join(["## Summary over the runs", "", *summary_table(records), ""])
+    write_text_atomic(out / "report.md", text)
     return metrics
+
+
+def report_files(n_runs: int) -> tuple[str, ...]:
+    """The files :func:`make_report` writes for ``n_runs`` runs."""
+    if n_runs > MAX_PANELS:
+        return ("metrics.json", "runs.png", "report.md")
+    return ("metrics.json", "trajectory.png", "errors.png", "report.md")
