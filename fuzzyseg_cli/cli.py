@@ -323,6 +323,7 @@ def _run_batch(jobs: list, n_jobs: int | None, scheduler: str | None, quiet: boo
             click.echo(f"fuzzyseg: error: {batch.describe(o)}", err=True)
         elif not as_json:
             _say(quiet, batch.describe(o))
+        sys.stdout.flush()  # a line per log as it ends, also into a pipe
 
     result = batch.run_jobs(jobs, workers=n_jobs, scheduler=scheduler, on_outcome=show)
     if as_json:

@@ -7,7 +7,8 @@ import pytest
 
 from fuzzyseg_cli.cli import main
 
-COMMANDS = ["simulate", "segments", "map", "localize", "report", "info", "import", "params"]
+COMMANDS = ["simulate", "segments", "map", "localize", "sweep", "report", "info", "import",
+            "params"]
 
 
 def run(args, capsys):

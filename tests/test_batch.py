@@ -1,0 +1,199 @@
+"""Many logs in one command (fuzzyseg_cli/batch.py through the CLI): serial, --jobs 2 and a
+Dask cluster give the same results; failures stay with their log; reruns skip; sweeps."""
+
+from __future__ import annotations
+
+import csv
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from fuzzyseg_cli.batch import TIMING_KEYS, split_values, sweep_settings
+from fuzzyseg_cli.cli import main
+from fuzzyseg_cli.errors import FuzzysegError
+
+pytestmark = pytest.mark.slow
+
+
+def run(args, capsys):
+    rc = main([str(a) for a in args])
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory):
+    """Three 8 s simulated logs (seeds 1-3) and a corrupt one."""
+    d = tmp_path_factory.mktemp("fleet")
+    paths = [d / f"office-{s}.mcap" for s in (1, 2, 3)]
+    for s, p in zip((1, 2, 3), paths, strict=True):
+        assert main(["simulate", "--duration", "8", "--seed", str(s), "--out", str(p), "-q"]) == 0
+    bad = d / "broken.mcap"
+    bad.write_bytes(paths[0].read_bytes()[:5000])  # a log cut short
+    return paths, bad
+
+
+@pytest.fixture(scope="module")
+def serial(logs, tmp_path_factory):
+    out = tmp_path_factory.mktemp("serial")
+    assert main(["localize", *map(str, logs[0]), "--out-dir", str(out), "-q"]) == 0
+    return out
+
+
+def content(path: Path) -> tuple:
+    """Every message (topic, times, bytes), the attachments and the non-timing metadata."""
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        msgs = [(c.topic, m.log_time, m.publish_time, m.data)
+                for _, c, m in reader.iter_messages(log_time_order=True)]
+    with open(path, "rb") as f:
+        meta = {m.name: {k: v for k, v in m.metadata.items() if k not in TIMING_KEYS}
+                for m in make_reader(f).iter_metadata()}
+    with open(path, "rb") as f:
+        att = {a.name: a.data for a in make_reader(f).iter_attachments()}
+    return msgs, att, meta
+
+
+def assert_same_results(a: Path, b: Path, stems) -> None:
+    for stem in stems:
+        ca, cb = content(a / f"{stem}.localized.mcap"), content(b / f"{stem}.localized.mcap")
+        assert len(ca[0]) > 200
+        assert ca[0] == cb[0], f"{stem}: messages differ"
+        assert ca[1] == cb[1], f"{stem}: attachments differ"
+        assert ca[2] == cb[2], f"{stem}: metadata differ"
+
+
+def test_serial_batch_records_provenance(logs, serial):
+    meta = content(serial / "office-1.localized.mcap")[2]["fuzzyseg.run"]
+    assert len(meta["input_sha256"]) == 64 and len(meta["params_sha256"]) == 64
+    assert meta["fuzzyseg_version"] and meta["source"] == str(logs[0][0].absolute())
+
+
+def test_two_jobs_give_the_serial_results(logs, serial, tmp_path, capsys):
+    rc, out, _ = run(["localize", *logs[0], "--out-dir", tmp_path, "--jobs", "2"], capsys)
+    assert rc == 0
+    assert "3 logs: 3 done, 0 up to date, 0 failed, 0 interrupted" in out
+    assert_same_results(serial, tmp_path, ["office-1", "office-2", "office-3"])
+
+
+def test_dask_cluster_gives_the_serial_results(logs, serial, tmp_path, capsys):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None,
+                                  scheduler_kwargs={"dashboard": False}) as cluster:
+        rc, out, _ = run(["localize", *logs[0], "--out-dir", tmp_path, "--scheduler",
+                          cluster.scheduler_address], capsys)
+    assert rc == 0, out
+    assert "3 logs: 3 done" in out and "on 2 workers" in out
+    assert_same_results(serial, tmp_path, ["office-1", "office-2", "office-3"])
+
+
+def test_one_corrupt_log_fails_alone(logs, tmp_path, capsys):
+    good, bad = logs
+    rc, out, err = run(["localize", good[0], bad, good[1], "--out-dir", tmp_path, "-j", "2"],
+                       capsys)
+    assert rc == 1
+    lines = err.strip().splitlines()
+    assert len(lines) == 2 and str(bad) in lines[0]
+    assert lines[1] == "fuzzyseg: error: 1 of 3 logs failed"
+    assert "3 logs: 2 done, 0 up to date, 1 failed" in out
+    assert (tmp_path / "office-1.localized.mcap").exists()
+    assert (tmp_path / "office-2.localized.mcap").exists()
+    assert not (tmp_path / "broken.localized.mcap").exists()
+    assert not list(tmp_path.glob(".*.part"))
+
+
+def test_rerun_skips_up_to_date_results_and_force_redoes(logs, tmp_path, capsys):
+    args = ["localize", logs[0][0], logs[0][1], "--out-dir", tmp_path]
+    assert run(args, capsys)[0] == 0
+    first = (tmp_path / "office-1.localized.mcap").stat().st_mtime_ns
+    rc, out, _ = run(args, capsys)
+    assert rc == 0 and "0 done, 2 up to date" in out
+    assert (tmp_path / "office-1.localized.mcap").stat().st_mtime_ns == first
+    rc, out, _ = run([*args, "--set", "grid.update_min_d=0.2"], capsys)  # other parameters
+    assert rc == 0 and "2 done, 0 up to date" in out
+    rc, out, _ = run([*args, "--set", "grid.update_min_d=0.2", "--force"], capsys)
+    assert rc == 0 and "2 done, 0 up to date" in out
+
+
+def test_same_stem_twice_is_refused_before_any_work(logs, tmp_path, capsys):
+    other = tmp_path / "elsewhere" / "office-1.mcap"
+    other.parent.mkdir()
+    other.write_bytes(logs[0][0].read_bytes())
+    out = tmp_path / "out"
+    rc, _, err = run(["localize", logs[0][0], other, "--out-dir", out], capsys)
+    assert rc == 1 and "same name 'office-1'" in err and err.count("\n") == 1
+    assert not out.exists()
+
+
+def test_out_with_several_logs_is_refused(logs, capsys):
+    rc, _, err = run(["localize", *logs[0][:2], "--out", "x.mcap"], capsys)
+    assert rc == 1 and "--out-dir" in err
+
+
+def test_sweep_of_two_logs_and_two_settings_writes_four_rows(logs, tmp_path, capsys):
+    out = tmp_path / "sweep"
+    rc, text, _ = run(["sweep", *logs[0][:2], "--set", "grid.cell_size=0.1,0.15",
+                       "--set", "grid.outlier_gate=0.5", "--out", out, "--jobs", "2"], capsys)
+    assert rc == 0, text
+    with open(out / "sweep.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 4
+    assert {(r["log"], r["grid.cell_size"]) for r in rows} == {
+        (s, v) for s in ("office-1", "office-2") for v in ("0.1", "0.15")}
+    for key in ("converged", "converged_at_s", "position_mean_m", "position_max_m",
+                "position_p95_m", "heading_mean_deg", "heading_max_deg", "box_containment",
+                "cpu_s", "scan_fit.within_10cm", "scan_fit.median_m"):
+        assert key in rows[0]
+    assert all(r["status"] == "done" and r["converged"] == "true" for r in rows)
+    assert all(float(r["scan_fit.within_10cm"]) > 0.8 for r in rows)
+    assert (out / "sweep-grid.cell_size.png").stat().st_size > 10_000
+    assert "| 0.15 | 2/2 |" in (out / "sweep.md").read_text()
+
+
+def test_sweep_values_and_tuples():
+    assert split_values("0.1,0.2") == ["0.1", "0.2"]
+    assert split_values("[0.2,0,0],[0.1,0,0]") == ["[0.2,0,0]", "[0.1,0,0]"]
+    fixed, settings = sweep_settings(None, ["sim.laser_mount=[0.2,0,0],[0.1,0,0]",
+                                            "grid.cell_size=0.1,0.2", "grid.margin=0.4"])
+    assert fixed == ["grid.margin=0.4"]
+    assert len(settings) == 4
+    assert settings[0] == (("sim.laser_mount", "[0.2,0,0]"), ("grid.cell_size", "0.1"))
+    # a tuple without brackets is one value, as with --set
+    assert sweep_settings(None, ["sim.laser_mount=0.2,0,0", "grid.cell_size=0.1,0.2"])[0] == \
+        ["sim.laser_mount=0.2,0,0"]
+    with pytest.raises(FuzzysegError, match="grid.cell_size"):
+        sweep_settings(None, ["grid.cell_size=0.1,abc"])
+    with pytest.raises(FuzzysegError, match="no --set with several values"):
+        sweep_settings(None, ["grid.cell_size=0.1"])
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+def test_sigterm_stops_the_workers_and_prints_the_summary(tmp_path):
+    logs = [tmp_path / f"long-{s}.mcap" for s in (4, 5, 6)]
+    for s, p in zip((4, 5, 6), logs, strict=True):
+        assert main(["simulate", "--duration", "40", "--seed", str(s), "--out", str(p), "-q"]) == 0
+    out = tmp_path / "out"
+    exe = Path(sys.executable).with_name("fuzzyseg")
+    proc = subprocess.Popen([str(exe), "localize", *map(str, logs), "--out-dir", str(out),
+                             "--jobs", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env={**os.environ})
+    # the third log starts only once one of the first two is written: stop it then
+    first = proc.stdout.readline()
+    assert first.startswith("wrote "), first
+    proc.send_signal(signal.SIGTERM)
+    t0 = time.monotonic()
+    rest, err = proc.communicate(timeout=60)
+    assert time.monotonic() - t0 < 30
+    assert proc.returncode == 130
+    assert re.search(r"[12] interrupted in", rest.splitlines()[-1]), rest
+    assert err.strip() == "fuzzyseg: interrupted"
+    assert not list(out.glob(".*.part"))
+    assert len(list(out.glob("*.localized.mcap"))) <= 2
