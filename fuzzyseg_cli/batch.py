@@ -400,14 +400,14 @@ def run_jobs(jobs: Sequence[Job], *, workers: int | None = None, scheduler: str 
 
     t0 = time.perf_counter()
     interrupted = False
-    n_workers = 1
+    n_workers = [1]  # set by the runner as soon as it knows
     with _sigterm_interrupts():
         try:
             if scheduler is not None:
-                n_workers = _run_dask(jobs, scheduler, record)
+                _run_dask(jobs, scheduler, record, n_workers)
             elif workers is not None:
-                n_workers = min(workers, max(len(jobs), 1))
-                _run_pool(jobs, n_workers, record)
+                n_workers[0] = min(workers, max(len(jobs), 1))
+                _run_pool(jobs, n_workers[0], record)
             else:
                 for i, job in enumerate(jobs):
                     try:
@@ -419,7 +419,7 @@ def run_jobs(jobs: Sequence[Job], *, workers: int | None = None, scheduler: str 
             interrupted = True
     final = [o if o is not None else Outcome(j.log, j.output, INTERRUPTED, setting=j.setting)
              for o, j in zip(outcomes, jobs, strict=True)]
-    return BatchResult(final, time.perf_counter() - t0, n_workers, interrupted)
+    return BatchResult(final, time.perf_counter() - t0, n_workers[0], interrupted)
 
 
 def _run_pool(jobs: list[Job], n: int, record: Callable[[int, Outcome], None]) -> None:
@@ -452,7 +452,8 @@ def _run_pool(jobs: list[Job], n: int, record: Callable[[int, Outcome], None]) -
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _run_dask(jobs: list[Job], scheduler: str, record: Callable[[int, Outcome], None]) -> int:
+def _run_dask(jobs: list[Job], scheduler: str, record: Callable[[int, Outcome], None],
+              n_workers: list[int]) -> None:
     try:
         from distributed import Client, Event
         from distributed import as_completed as dask_completed
@@ -464,7 +465,7 @@ def _run_dask(jobs: list[Job], scheduler: str, record: Callable[[int, Outcome], 
     except (OSError, TimeoutError, ValueError) as exc:
         raise FuzzysegError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
     try:
-        n = max(len(client.scheduler_info(n_workers=-1).get("workers", {})), 1)
+        n_workers[0] = max(len(client.scheduler_info(n_workers=-1).get("workers", {})), 1)
         event_name = f"fuzzyseg-cancel-{uuid.uuid4().hex}"
         flag = Event(event_name, client=client)
         token = uuid.uuid4().hex[:8]
@@ -495,7 +496,6 @@ def _run_dask(jobs: list[Job], scheduler: str, record: Callable[[int, Outcome], 
         finally:
             with contextlib.suppress(Exception):
                 flag.clear()
-        return n
     finally:
         client.close()
 
@@ -521,6 +521,13 @@ def summary(result: BatchResult, noun: str = "log") -> str:
     parts = ", ".join(f"{result.count(s)} {s}" for s in (DONE, SKIPPED, FAILED, INTERRUPTED))
     where = f"{result.workers} worker{'s' if result.workers != 1 else ''}"
     return f"{n} {noun}{'s' if n != 1 else ''}: {parts} in {result.wall_s:.1f} s on {where}"
+
+
+def summary_dict(result: BatchResult) -> dict:
+    """The summary as JSON-ready data (``--json``)."""
+    return {"total": len(result.outcomes),
+            **{s.replace(" ", "_"): result.count(s) for s in (DONE, SKIPPED, FAILED, INTERRUPTED)},
+            "wall_s": round(result.wall_s, 3), "workers": result.workers}
 
 
 def outcome_dict(o: Outcome) -> dict:

@@ -327,7 +327,7 @@ def _run_batch(jobs: list, n_jobs: int | None, scheduler: str | None, quiet: boo
 
     result = batch.run_jobs(jobs, workers=n_jobs, scheduler=scheduler, on_outcome=show)
     if as_json:
-        click.echo(json.dumps({"summary": batch.summary(result, noun),
+        click.echo(json.dumps({"summary": batch.summary_dict(result),
                                "runs": [batch.outcome_dict(o) for o in result.outcomes]},
                               indent=1))
     elif not quiet or result.failed or result.interrupted:
