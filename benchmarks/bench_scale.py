@@ -52,8 +52,8 @@ def main(argv: list[str] | None = None) -> int:
     from distributed import LocalCluster
 
     from fuzzyseg_cli import batch
-    from fuzzyseg_cli.config import load_config
     from fuzzyseg_cli.io.atomic import write_text_atomic
+    from fuzzyseg_cli.io.configfile import load_config
     from fuzzyseg_cli.io.logs import write_log
     from fuzzyseg_cli.io.provenance import file_digest
     from fuzzyseg_cli.sim.simulate import simulate

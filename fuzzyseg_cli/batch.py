@@ -44,13 +44,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import __version__
-from .config import Config, load_config
+from .config import Config
 from .errors import FuzzysegError
+from .io.configfile import load_config
 from .io.files import file_stem
 from .io.provenance import file_digest, read_run_metadata
 from .linemap import LineMap
+from .records import LaserScans, LocalizationRun
 
-# run_info keys that measure time: they differ between any two runs of the same job
+# fuzzyseg.run metadata keys that measure time: they differ between any two runs of the same job
 TIMING_KEYS = frozenset({"cpu_s", "wall_s", "ms_per_cycle_global", "ms_per_cycle_tracking"})
 PROVENANCE_KEYS = ("input_sha256", "params_sha256", "fuzzyseg_version")
 CANCEL_POLL_S = 0.5  # s, how often a job on a Dask worker asks whether to stop
@@ -232,14 +234,15 @@ def _never() -> bool:
     return False
 
 
-def _converged_at(run) -> float | None:  # noqa: ANN001
-    est = run.estimates
-    conv = est.converged.nonzero()[0]
-    start = int(run.run_info.get("log_start_ns", est.stamps_ns[0] if len(est) else 0))
-    return float((est.stamps_ns[conv[0]] - start) / 1e9) if len(conv) else None
+def _converged_at(run: LocalizationRun) -> float | None:
+    from .report.metrics import log_start_ns
+
+    conv = run.estimates.converged.nonzero()[0]
+    return float((run.estimates.stamps_ns[conv[0]] - log_start_ns(run)) / 1e9) if len(conv) \
+        else None
 
 
-def score_run(run, scans) -> dict:  # noqa: ANN001
+def score_run(run: LocalizationRun, scans: LaserScans | None) -> dict:
     """The sweep row's metrics of a run (report/metrics.py), with the scan fit of ``scans``."""
     from .report.metrics import run_metrics, scan_fit
 
@@ -300,12 +303,13 @@ def run_job(job: Job, cancelled: Callable[[], bool] = _never) -> Outcome:
         run = localize(log, line_map, job.spec.config, job.spec.sensors, progress=progress)
         if cancelled():
             raise Interrupted
-        write_results(job.output, run, {"source": job.log, "sensors": ",".join(job.spec.sensors),
-                                        **provenance})
+        run.run_info.source = job.log
+        run.run_info.extra.update(provenance)
+        write_results(job.output, run)
         out.status = DONE
         out.cycles = len(run.estimates)
         out.converged_at_s = _converged_at(run)
-        out.cpu_s = _float(run.run_info.get("cpu_s"))
+        out.cpu_s = run.run_info.cpu_s
         if job.score:
             out.metrics = score_run(run, log.scans)
     except Interrupted:

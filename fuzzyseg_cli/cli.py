@@ -306,7 +306,7 @@ def _run_spec(map_path: str | None, use: tuple[str, ...], cfg, scan_topic: str, 
     from .batch import RunSpec
     line_map = None
     if map_path:
-        from .io.rosmap import load_map
+        from .mapping import load_map
         line_map = load_map(map_path)
     topics_ = (("scan_topic", scan_topic), ("odom_topic", odom_topic),
                ("sonar_topic", sonar_topic), ("base_frame", base_frame))
