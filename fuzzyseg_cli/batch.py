@@ -40,6 +40,7 @@ import uuid
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures import as_completed as futures_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -336,16 +337,18 @@ def _float(text: str | None) -> float | None:
 # --- worker processes on this machine ---------------------------------------------------
 
 _CANCEL = None  # the pool's shared cancel flag, in each worker process
+_STARTED = None  # shared flags: job i has started on a worker
 
 
-def _init_pool_worker(cancel) -> None:  # noqa: ANN001
-    global _CANCEL
-    _CANCEL = cancel
+def _init_pool_worker(cancel, started) -> None:  # noqa: ANN001
+    global _CANCEL, _STARTED
+    _CANCEL, _STARTED = cancel, started
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides; it sets the flag
     signal.signal(signal.SIGTERM, _raise_interrupt)  # killed directly: clean up, then stop
 
 
-def _pool_job(job: Job) -> Outcome:
+def _pool_job(i: int, job: Job) -> Outcome:
+    _STARTED[i] = 1
     return run_job(job, _CANCEL.is_set)
 
 
@@ -427,33 +430,62 @@ def run_jobs(jobs: Sequence[Job], *, workers: int | None = None, scheduler: str 
 
 
 def _run_pool(jobs: list[Job], n: int, record: Callable[[int, Outcome], None]) -> None:
+    """Run on ``n`` worker processes. A worker that dies (killed, out of memory, a crash)
+    breaks the pool: the jobs it had not started go on in a new pool, and those that were
+    running then are run again each alone, so that only a log that kills its worker by
+    itself fails."""
     ctx = multiprocessing.get_context("spawn")
     cancel = ctx.Event()
-    pool = ProcessPoolExecutor(n, mp_context=ctx, initializer=_init_pool_worker,
-                               initargs=(cancel,))
-    futures = {pool.submit(_pool_job, job): i for i, job in enumerate(jobs)}
+    started = ctx.Array("b", len(jobs), lock=False)
+    pending = list(range(len(jobs)))
+    suspects: list[int] = []
+    while pending:
+        pending, broken = _pool_round(jobs, pending, n, ctx, cancel, started, record,
+                                      last_try=False)
+        suspects += broken
+    for i in suspects:  # alone, so that another log's crash cannot take it down
+        _pool_round(jobs, [i], 1, ctx, cancel, started, record, last_try=True)
 
-    def collect(fut) -> None:  # noqa: ANN001
-        i = futures[fut]
-        try:
+
+def _pool_round(jobs: list[Job], todo: list[int], n: int, ctx, cancel, started,  # noqa: ANN001
+                record: Callable[[int, Outcome], None], last_try: bool
+                ) -> tuple[list[int], list[int]]:
+    """One pool over the jobs ``todo``; returns (not started, running) when it broke."""
+    pool = ProcessPoolExecutor(min(n, len(todo)), mp_context=ctx,
+                               initializer=_init_pool_worker, initargs=(cancel, started))
+    futures = {pool.submit(_pool_job, i, jobs[i]): i for i in todo}
+    again: list[int] = []
+    broken: list[int] = []
+
+    def collect(fut, stopping: bool = False) -> None:  # noqa: ANN001
+        i = futures.pop(fut)
+        job = jobs[i]
+        exc = None if fut.cancelled() else fut.exception()
+        if exc is None and not fut.cancelled():
             record(i, fut.result())
-        except BaseException as exc:  # noqa: BLE001 - a worker died or was killed
-            status = INTERRUPTED if isinstance(exc, KeyboardInterrupt) else FAILED
-            record(i, Outcome(jobs[i].log, jobs[i].output, status, setting=jobs[i].setting,
-                              message="" if status == INTERRUPTED else
-                              f"worker process failed: {type(exc).__name__}: {exc}"))
+        elif stopping or fut.cancelled() or isinstance(exc, KeyboardInterrupt):
+            record(i, Outcome(job.log, job.output, INTERRUPTED, setting=job.setting))
+        elif isinstance(exc, BrokenProcessPool) and not last_try:
+            (broken if started[i] else again).append(i)
+        else:
+            why = ("its worker process died (killed, out of memory or a crash)"
+                   if isinstance(exc, BrokenProcessPool) else f"{type(exc).__name__}: {exc}")
+            record(i, Outcome(job.log, job.output, FAILED, setting=job.setting,
+                              message=f"{job.log}: {why}"))
 
     try:
-        for fut in futures_completed(futures):
+        for fut in futures_completed(list(futures)):
             collect(fut)
     except KeyboardInterrupt:
         cancel.set()  # running jobs stop at their next cycle, before writing
-        running = [f for f in futures if not f.cancel() and not f.done()]
-        for fut in futures_completed(running):
-            collect(fut)
+        for fut in list(futures):
+            fut.cancel()
+        for fut in futures_completed(list(futures)):
+            collect(fut, stopping=True)
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+    return again, broken
 
 
 def _run_dask(jobs: list[Job], scheduler: str, record: Callable[[int, Outcome], None],
