@@ -175,19 +175,32 @@ def test_sweep_values_and_tuples():
         sweep_settings(None, ["grid.cell_size=0.1"])
 
 
-@pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
-def test_sigterm_stops_the_workers_and_prints_the_summary(tmp_path):
-    logs = [tmp_path / f"long-{s}.mcap" for s in (4, 5, 6)]
-    for s, p in zip((4, 5, 6), logs, strict=True):
+@pytest.fixture(scope="module")
+def long_logs(tmp_path_factory):
+    """Three 40 s logs: long enough to signal a batch while it runs."""
+    d = tmp_path_factory.mktemp("long")
+    paths = [d / f"long-{s}.mcap" for s in (4, 5, 6)]
+    for s, p in zip((4, 5, 6), paths, strict=True):
         assert main(["simulate", "--duration", "40", "--seed", str(s), "--out", str(p), "-q"]) == 0
-    out = tmp_path / "out"
+    return paths
+
+
+def start_batch(logs, out):
+    """``fuzzyseg localize LOGS --jobs 2`` in a subprocess, after its first result."""
     exe = Path(sys.executable).with_name("fuzzyseg")
     proc = subprocess.Popen([str(exe), "localize", *map(str, logs), "--out-dir", str(out),
                              "--jobs", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env={**os.environ})
-    # the third log starts only once one of the first two is written: stop it then
+    # the third log starts only once one of the first two is written: act then
     first = proc.stdout.readline()
     assert first.startswith("wrote "), first
+    return proc, first
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+def test_sigterm_stops_the_workers_and_prints_the_summary(long_logs, tmp_path):
+    out = tmp_path / "out"
+    proc, _ = start_batch(long_logs, out)
     proc.send_signal(signal.SIGTERM)
     t0 = time.monotonic()
     rest, err = proc.communicate(timeout=60)
@@ -197,3 +210,22 @@ def test_sigterm_stops_the_workers_and_prints_the_summary(tmp_path):
     assert err.strip() == "fuzzyseg: interrupted"
     assert not list(out.glob(".*.part"))
     assert len(list(out.glob("*.localized.mcap"))) <= 2
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+def test_a_killed_worker_does_not_fail_the_other_logs(long_logs, tmp_path):
+    psutil = pytest.importorskip("psutil")
+    out = tmp_path / "out"
+    proc, first = start_batch(long_logs, out)
+    workers = [c for c in psutil.Process(proc.pid).children()
+               if "spawn_main" in " ".join(c.cmdline())]
+    assert len(workers) == 2
+    workers[0].kill()  # as the kernel's OOM killer would
+    rest, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    # a result written just before the kill may come back "up to date" on its rerun
+    m = re.search(r"3 logs: (\d) done, (\d) up to date, 0 failed, 0 interrupted",
+                  rest.splitlines()[-1])
+    assert m and int(m[1]) + int(m[2]) == 3, first + rest
+    assert len(list(out.glob("*.localized.mcap"))) == 3
+    assert not list(out.glob(".*.part"))
