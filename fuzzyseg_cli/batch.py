@@ -36,6 +36,7 @@ import os
 import signal
 import threading
 import time
+import traceback
 import uuid
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -321,6 +322,8 @@ def run_job(job: Job, cancelled: Callable[[], bool] = _never) -> Outcome:
         out.message = "out of memory"
     except Exception as exc:  # a bug: still contained to this log, in one line
         out.message = f"internal error: {type(exc).__name__}: {exc}"
+        if os.environ.get("FUZZYSEG_DEBUG"):  # the worker's traceback, on request
+            out.message += "\n" + traceback.format_exc()
     finally:
         out.wall_s = time.perf_counter() - t0
     return out
