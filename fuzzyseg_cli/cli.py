@@ -482,8 +482,9 @@ def report(results: tuple[str, ...], out: str | None, compare: tuple[str, ...], 
       fuzzyseg report logs/run.localized.mcap --compare amcl=amcl.tum --json
     """
     from .io.results import read_results
+    from .report.many import MAX_PANELS
     from .report.metrics import read_tum
-    from .report.report import make_report, report_files
+    from .report.report import make_many_report, make_report, report_files
 
     paths = [Path(p) for p in results] or sorted(LOGS.glob("*.localized.mcap"))
     if not paths:
@@ -495,13 +496,16 @@ def report(results: tuple[str, ...], out: str | None, compare: tuple[str, ...], 
         if not sep or not name or not file:
             raise FuzzysegError(f"--compare {item!r}: expected NAME=FILE.tum")
         external[name] = read_tum(file)
-    runs = [read_results(p) for p in paths]
     target = Path(out) if out else LOGS / "report"
-    metrics = make_report(runs, target, compare=external)
+    if len(paths) > MAX_PANELS:  # one run in memory at a time
+        metrics = make_many_report((read_results(p, with_beliefs=False) for p in paths),
+                                   target, compare=external)
+    else:
+        metrics = make_report([read_results(p) for p in paths], target, compare=external)
     if as_json:
         click.echo(json.dumps(metrics, indent=1))
         return
-    _say(quiet, f"wrote {target}/" + ", ".join(report_files(len(runs))))
+    _say(quiet, f"wrote {target}/" + ", ".join(report_files(len(paths))))
     for r in metrics["runs"]:
         if r["converged"] and r["position_error_m"]["mean"] is not None:
             pe, he = r["position_error_m"], r["heading_error_deg"]

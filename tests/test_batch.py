@@ -229,3 +229,17 @@ def test_a_killed_worker_does_not_fail_the_other_logs(long_logs, tmp_path):
     assert m and int(m[1]) + int(m[2]) == 3, first + rest
     assert len(list(out.glob("*.localized.mcap"))) == 3
     assert not list(out.glob(".*.part"))
+
+
+def test_report_on_many_results_has_a_table_and_no_per_run_panels(serial, tmp_path, capsys):
+    results = []
+    for k in range(7):
+        p = tmp_path / f"run-{k}.localized.mcap"
+        p.write_bytes((serial / f"office-{k % 3 + 1}.localized.mcap").read_bytes())
+        results.append(p)
+    rc, out, _ = run(["report", *results, "--out", tmp_path / "report"], capsys)
+    assert rc == 0
+    assert out.splitlines()[0].endswith("metrics.json, runs.png, report.md")
+    assert not (tmp_path / "report" / "trajectory.png").exists()
+    md = (tmp_path / "report" / "report.md").read_text()
+    assert "7 of 7 runs converged." in md and md.count("| run-") == 7

@@ -88,8 +88,9 @@ def write_results(path: str | Path, run: LocalizationRun) -> None:
     write_mcap(path, fill, attachments, {RUN_METADATA: run.run_info.to_metadata()}, start)
 
 
-def read_results(path: str | Path) -> LocalizationRun:
-    """Read a localization results MCAP back (name = file stem without ``.localized``)."""
+def read_results(path: str | Path, with_beliefs: bool = True) -> LocalizationRun:
+    """Read a localization results MCAP back (name = file stem without ``.localized``);
+    ``with_beliefs=False`` leaves ``/belief`` unread (the report does not draw it)."""
     path = Path(path)
     with open_bag(path) as bag:
         if "/localization" not in bag.topics:
@@ -97,7 +98,7 @@ def read_results(path: str | Path) -> LocalizationRun:
                                 f"it has: {topic_list(bag)}")
         check_type(bag, "/localization", (LOCALIZATION_STATE,))
         wanted = {"/localization"}
-        if "/belief" in bag.topics and bag.topics["/belief"] == OCCUPANCY_GRID:
+        if with_beliefs and "/belief" in bag.topics and bag.topics["/belief"] == OCCUPANCY_GRID:
             wanted.add("/belief")
         gt = None
         if "/ground_truth" in bag.topics:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Iterable
 from pathlib import Path
 
 from ..errors import FuzzysegError
@@ -125,6 +126,8 @@ def make_report(runs: list[LocalizationRun], out_dir: str | os.PathLike[str],
     runs = list(runs)
     if not runs:
         raise FuzzysegError("report: no localization runs given")
+    if len(runs) > MAX_PANELS:  # a table and statistics, no per-run panels
+        return make_many_report(runs, out_dir, compare)
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -138,16 +141,41 @@ def make_report(runs: list[LocalizationRun], out_dir: str | os.PathLike[str],
     metrics = {"runs": records, "compare": compare_records}
     write_text_atomic(out / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n")
     notes = _notes(runs, records, compare_records, compare)
-    if len(runs) > MAX_PANELS:  # a table and statistics, no per-run panels
-        plot_runs(records, out / "runs.png")
-        write_text_atomic(out / "report.md", render_many(records, notes))
-        return metrics
     plot_trajectory(runs, out / "trajectory.png", compare)
     plot_errors(runs, out / "errors.png")
     text = render_markdown(records, compare_records, notes)
     if len(runs) > 1:
         text += "\n".join(["## Summary over the runs", "", *summary_table(records), ""])
     write_text_atomic(out / "report.md", text)
+    return metrics
+
+
+def make_many_report(runs: Iterable[LocalizationRun], out_dir: str | os.PathLike[str],
+                     compare: dict[str, PoseTrack] | None = None) -> dict:
+    """:func:`make_report` for many runs, holding one run at a time: ``runs`` may be a
+    generator reading them (``metrics.json``, ``runs.png``, ``report.md``; no per-run
+    panels). Compared trajectories are scored against the first run's ground truth."""
+    out = Path(out_dir)
+    records: list[dict] = []
+    notes: list[str] = []
+    compare_records: list[dict] = []
+    for k, run in enumerate(runs):
+        rec = run_metrics(run)
+        if k == 0 and compare and run.ground_truth is not None and len(run.ground_truth):
+            compare_records = [track_metrics(name, track, run.ground_truth)
+                               for name, track in compare.items()]
+        notes += _notes([run], [rec], [], None)
+        records.append(rec)
+    if not records:
+        raise FuzzysegError("report: no localization runs given")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise FuzzysegError(f"{out}: cannot create report folder ({exc})") from None
+    metrics = {"runs": records, "compare": compare_records}
+    write_text_atomic(out / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n")
+    plot_runs(records, out / "runs.png")
+    write_text_atomic(out / "report.md", render_many(records, notes))
     return metrics
 
 
