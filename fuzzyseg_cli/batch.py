@@ -124,6 +124,7 @@ class BatchResult:
     wall_s: float
     workers: int
     interrupted: bool = False
+    signal: int | None = None  # the signal that interrupted it (SIGINT, SIGTERM)
 
     def count(self, status: str) -> int:
         return sum(o.status == status for o in self.outcomes)
@@ -343,9 +344,13 @@ _CANCEL = None  # the pool's shared cancel flag, in each worker process
 _STARTED = None  # shared flags: job i has started on a worker
 
 
-def _init_pool_worker(cancel, started) -> None:  # noqa: ANN001
+def _init_pool_worker(cancel, started, pids) -> None:  # noqa: ANN001
     global _CANCEL, _STARTED
     _CANCEL, _STARTED = cancel, started
+    with pids.get_lock():  # tell the parent which process to stop on Ctrl-C
+        slot = next((k for k in range(len(pids)) if pids[k] == 0), None)
+        if slot is not None:
+            pids[slot] = os.getpid()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides; it sets the flag
     signal.signal(signal.SIGTERM, _raise_interrupt)  # killed directly: clean up, then stop
 
@@ -375,8 +380,12 @@ def _dask_job(job: Job, event_name: str) -> Outcome:
 
 # --- running a batch --------------------------------------------------------------------
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C's KeyboardInterrupt so that the same cleanup runs."""
+
+
 def _raise_interrupt(signum, frame) -> None:  # noqa: ANN001
-    raise KeyboardInterrupt
+    raise Terminated
 
 
 @contextlib.contextmanager
@@ -410,6 +419,7 @@ def run_jobs(jobs: Sequence[Job], *, workers: int | None = None, scheduler: str 
 
     t0 = time.perf_counter()
     interrupted = False
+    signum = None
     n_workers = [1]  # set by the runner as soon as it knows
     with _sigterm_interrupts():
         try:
@@ -425,11 +435,12 @@ def run_jobs(jobs: Sequence[Job], *, workers: int | None = None, scheduler: str 
                     except KeyboardInterrupt:
                         record(i, Outcome(job.log, job.output, INTERRUPTED, setting=job.setting))
                         raise
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:
             interrupted = True
+            signum = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
     final = [o if o is not None else Outcome(j.log, j.output, INTERRUPTED, setting=j.setting)
              for o, j in zip(outcomes, jobs, strict=True)]
-    return BatchResult(final, time.perf_counter() - t0, n_workers[0], interrupted)
+    return BatchResult(final, time.perf_counter() - t0, n_workers[0], interrupted, signum)
 
 
 def _run_pool(jobs: list[Job], n: int, record: Callable[[int, Outcome], None]) -> None:
@@ -445,6 +456,10 @@ def _run_pool(jobs: list[Job], n: int, record: Callable[[int, Outcome], None]) -
     while pending:
         pending, broken = _pool_round(jobs, pending, n, ctx, cancel, started, record,
                                       last_try=False)
+        for i in broken:  # a killed worker could not remove the temporary file it was writing
+            out = Path(jobs[i].output)
+            for tmp in out.parent.glob(f".{out.name}.*.part"):
+                tmp.unlink(missing_ok=True)
         suspects += broken
     for i in suspects:  # alone, so that another log's crash cannot take it down
         _pool_round(jobs, [i], 1, ctx, cancel, started, record, last_try=True)
@@ -454,8 +469,10 @@ def _pool_round(jobs: list[Job], todo: list[int], n: int, ctx, cancel, started, 
                 record: Callable[[int, Outcome], None], last_try: bool
                 ) -> tuple[list[int], list[int]]:
     """One pool over the jobs ``todo``; returns (not started, running) when it broke."""
-    pool = ProcessPoolExecutor(min(n, len(todo)), mp_context=ctx,
-                               initializer=_init_pool_worker, initargs=(cancel, started))
+    size = min(n, len(todo))
+    pids = ctx.Array("i", size)
+    pool = ProcessPoolExecutor(size, mp_context=ctx, initializer=_init_pool_worker,
+                               initargs=(cancel, started, pids))
     futures = {pool.submit(_pool_job, i, jobs[i]): i for i in todo}
     again: list[int] = []
     broken: list[int] = []
@@ -480,9 +497,13 @@ def _pool_round(jobs: list[Job], todo: list[int], n: int, ctx, cancel, started, 
         for fut in futures_completed(list(futures)):
             collect(fut)
     except KeyboardInterrupt:
-        cancel.set()  # running jobs stop at their next cycle, before writing
+        cancel.set()  # workers still starting see it before their first job
         for fut in list(futures):
             fut.cancel()
+        for pid in list(pids):  # our workers: a running job stops now, leaving no temp file
+            if pid:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGTERM)
         for fut in futures_completed(list(futures)):
             collect(fut, stopping=True)
         raise

@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable
@@ -337,6 +338,9 @@ def _run_batch(jobs: list, n_jobs: int | None, scheduler: str | None, quiet: boo
 
 def _end_batch(result, noun: str = "log") -> None:  # noqa: ANN001
     if result.interrupted:
+        if result.signal == signal.SIGTERM:  # the status a shell shows for SIGTERM
+            click.echo("fuzzyseg: interrupted", err=True)
+            raise click.exceptions.Exit(128 + signal.SIGTERM)
         raise KeyboardInterrupt
     if result.failed:
         raise FuzzysegError(f"{result.failed} of {len(result.outcomes)} {noun}s failed")
@@ -608,7 +612,9 @@ def params(config_path: str | None, sets: tuple[str, ...]) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the CLI, turning every error into one line and an exit status."""
     try:
-        cli.main(args=argv, prog_name="fuzzyseg", standalone_mode=False)
+        status = cli.main(args=argv, prog_name="fuzzyseg", standalone_mode=False)
+        if isinstance(status, int) and status:  # click.exceptions.Exit(status) in a command
+            return status
     except FuzzysegError as exc:
         click.echo(f"fuzzyseg: error: {exc}", err=True)
         return 1

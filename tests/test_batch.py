@@ -205,7 +205,7 @@ def test_sigterm_stops_the_workers_and_prints_the_summary(long_logs, tmp_path):
     t0 = time.monotonic()
     rest, err = proc.communicate(timeout=60)
     assert time.monotonic() - t0 < 30
-    assert proc.returncode == 130
+    assert proc.returncode == 143  # 128 + SIGTERM, as docs/formats.md says
     assert re.search(r"[12] interrupted in", rest.splitlines()[-1]), rest
     assert err.strip() == "fuzzyseg: interrupted"
     assert not list(out.glob(".*.part"))
