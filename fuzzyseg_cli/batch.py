@@ -136,6 +136,17 @@ class BatchResult:
 
 # --- planning ---------------------------------------------------------------------------
 
+def make_spec(config: Config, sensors: tuple[str, ...], map_path: str | None = None,
+              **topics: str) -> RunSpec:
+    """The spec of a batch: ``map_path`` (``--map``) is read here, once, for every job;
+    ``topics`` are ``read_log``'s topic and frame keywords."""
+    line_map = None
+    if map_path:
+        from .mapping import load_map
+        line_map = load_map(map_path)
+    return RunSpec(config, tuple(sensors), tuple(sorted(topics.items())), line_map)
+
+
 def check_stems(logs: Sequence[str | os.PathLike[str]]) -> None:
     """Refuse two inputs whose results would share a name (same stem)."""
     seen: dict[str, str] = {}

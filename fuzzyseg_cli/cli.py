@@ -302,18 +302,6 @@ def batch_options(f: Callable) -> Callable:
     return f
 
 
-def _run_spec(map_path: str | None, use: tuple[str, ...], cfg, scan_topic: str,  # noqa: ANN001
-              odom_topic: str, sonar_topic: str, base_frame: str):  # noqa: ANN202
-    from .batch import RunSpec
-    line_map = None
-    if map_path:
-        from .mapping import load_map
-        line_map = load_map(map_path)
-    topics_ = (("scan_topic", scan_topic), ("odom_topic", odom_topic),
-               ("sonar_topic", sonar_topic), ("base_frame", base_frame))
-    return RunSpec(cfg, use, topics_, line_map)
-
-
 def _run_batch(jobs: list, n_jobs: int | None, scheduler: str | None, quiet: bool,
                as_json: bool, noun: str = "log"):  # noqa: ANN202
     """Run a batch (fuzzyseg_cli.batch): a line per log as it ends, errors on stderr."""
@@ -383,8 +371,9 @@ def localize(log_paths: tuple[str, ...], map_path: str | None, sensors: str, out
     if len(log_paths) > 1 or out_dir or n_jobs is not None or scheduler:
         if out:
             raise FuzzysegError("--out names one result; with several logs give --out-dir DIR")
-        from .batch import localize_jobs
-        spec = _run_spec(map_path, use, cfg, scan_topic, odom_topic, sonar_topic, base_frame)
+        from .batch import localize_jobs, make_spec
+        spec = make_spec(cfg, use, map_path, scan_topic=scan_topic, odom_topic=odom_topic,
+                         sonar_topic=sonar_topic, base_frame=base_frame)
         jobs = localize_jobs(log_paths, out_dir or LOGS, spec, force)
         _end_batch(_run_batch(jobs, n_jobs, scheduler, quiet, as_json))
         return
@@ -451,13 +440,13 @@ def sweep(log_paths: tuple[str, ...], out: str, map_path: str | None, sensors: s
       fuzzyseg sweep logs/*.mcap --set grid.update_min_d=0.05,0.1,0.2 \\
           --set grid.outlier_gate=0.3,0.5 --jobs 2 --out logs/gate
     """
-    from .batch import sweep_jobs, sweep_settings
+    from .batch import make_spec, sweep_jobs, sweep_settings
     from .report.sweep import write_sweep
 
     fixed, settings = sweep_settings(config_path, sets)
     use = sensor_names(sensors, "--sensors")
-    spec = _run_spec(map_path, use, load_config(config_path, fixed), scan_topic, odom_topic,
-                     sonar_topic, base_frame)
+    spec = make_spec(load_config(config_path, fixed), use, map_path, scan_topic=scan_topic,
+                     odom_topic=odom_topic, sonar_topic=sonar_topic, base_frame=base_frame)
     jobs = sweep_jobs(log_paths, out, spec, config_path, fixed, settings, force)
     result = _run_batch(jobs, n_jobs, scheduler, quiet, as_json, "run")
     written = write_sweep(out, [name for name, _ in settings[0]], result.outcomes)
