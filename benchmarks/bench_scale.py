@@ -59,6 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     from fuzzyseg_cli.sim.simulate import simulate
     from fuzzyseg_cli.sim.worlds import load_world
 
+    load_start = os.getloadavg()
     work = Path(tempfile.mkdtemp(prefix="fuzzyseg-bench-scale-"))
     try:
         world = load_world("office")
@@ -131,6 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         shutil.rmtree(work, ignore_errors=True)
 
+    load_end = os.getloadavg()
     by = {r["name"]: r for r in rows}
     base = by["serial"]["wall"]
     one = {"serial": base, "jobs1": by["jobs1"]["wall"], "jobs2": by["jobs1"]["wall"],
@@ -149,7 +151,9 @@ def main(argv: list[str] | None = None) -> int:
         f"Machine: {os.cpu_count()} cores, Python {platform.python_version()}, "
         f"{platform.machine()}. **The machine was shared with other engineers' jobs while "
         "this ran, so the wall times (and the speed-ups) are disturbed; they are what was "
-        "measured, once.**",
+        "measured, once.** Load average (1, 5, 15 min) at the start: "
+        f"{', '.join(f'{v:.1f}' for v in load_start)}; at the end: "
+        f"{', '.join(f'{v:.1f}' for v in load_end)} (on {os.cpu_count()} cores).",
         "",
         "| run | workers | wall [s] | logs/min | speed-up vs serial | speed-up vs its 1 worker "
         "| time inside jobs [s] | localization CPU [s] | per-log overhead [s] | "
