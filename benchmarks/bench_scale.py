@@ -96,9 +96,14 @@ def main(argv: list[str] | None = None) -> int:
                 raise SystemExit(f"{name}: {bad[0].status}: {bad[0].message}")
             inside = sum(o.wall_s for o in res.outcomes)
             cpu = sum(o.cpu_s or 0.0 for o in res.outcomes)
+            job_cpu = sum(o.job_cpu_s for o in res.outcomes)
             row = {"name": name, "workers": nw, "wall": res.wall_s, "inside": inside,
-                   "cpu": cpu, "out": out,
+                   "cpu": cpu, "job_cpu": job_cpu, "out": out,
                    "overhead": (res.wall_s * nw - inside) / len(logs)}
+            again = batch.run_jobs(jobs, workers=workers, scheduler=scheduler)
+            if any(o.status != batch.SKIPPED for o in again.outcomes):
+                raise SystemExit(f"{name}: a rerun redid a result that was up to date")
+            row["rerun"] = again.wall_s / len(logs)
             rows.append(row)
             print(f"{name}: {res.wall_s:.1f} s wall, jobs {inside:.1f} s inside workers, "
                   f"{cpu:.1f} s localization CPU", flush=True)
@@ -156,16 +161,16 @@ def main(argv: list[str] | None = None) -> int:
         f"{', '.join(f'{v:.1f}' for v in load_end)} (on {os.cpu_count()} cores).",
         "",
         "| run | workers | wall [s] | logs/min | speed-up vs serial | speed-up vs its 1 worker "
-        "| time inside jobs [s] | localization CPU [s] | per-log overhead [s] | "
-        "results = serial |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+        "| time inside jobs [s] | CPU of the jobs [s] | localization CPU [s] | "
+        "per-log overhead [s] | rerun, all up to date [s per log] | results = serial |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for r in rows:
         lines.append(
             f"| {labels[r['name']]} | {r['workers']} | {r['wall']:.1f} | "
             f"{60 * len(logs) / r['wall']:.1f} | {base / r['wall']:.2f}× | "
-            f"{one[r['name']] / r['wall']:.2f}× | {r['inside']:.1f} | "
-            f"{r['cpu']:.1f} | {r['overhead']:.2f} | "
+            f"{one[r['name']] / r['wall']:.2f}× | {r['inside']:.1f} | {r['job_cpu']:.1f} | "
+            f"{r['cpu']:.1f} | {r['overhead']:.2f} | {r['rerun']:.3f} | "
             f"{'—' if r['name'] == 'serial' else ('yes' if same[r['name']] else '**no**')} |")
     d1 = by["dask1"]
     lines += [
@@ -176,15 +181,43 @@ def main(argv: list[str] | None = None) -> int:
         "localizing and writing the result; *localization CPU* is the loop alone "
         "(`cpu_s`). Dask cluster start-up (not in the wall times): "
         f"{clusters[1]:.1f} s for 1 worker, {clusters[2]:.1f} s for 2. Hashing a log for the "
-        f"rerun check: {1000 * hash_s:.0f} ms per log.",
+        f"rerun check: {1000 * hash_s:.0f} ms per log. *Rerun, all up to date*: the same "
+        "command again, every result skipped (each job only hashes its log and reads its "
+        "result's metadata): the cost of the path itself per log, start-up included.",
         "",
-        f"**Dask per-log overhead (1 worker): {d1['overhead']:.2f} s**, against "
-        f"{by['jobs1']['overhead']:.2f} s for the process pool (which includes starting its "
-        f"worker process) and {d1['inside'] / len(logs):.2f} s of work per log.",
+        f"**Dask per-log overhead (1 worker): {d1['overhead']:.2f} s** around each job, "
+        f"against {by['jobs1']['overhead']:.2f} s for the process pool (which includes "
+        f"starting its worker process) and {d1['inside'] / len(logs):.2f} s of work per log; "
+        f"a Dask rerun with nothing to do costs {d1['rerun']:.3f} s per log.",
         "",
-        f"**Per-log cost of a 10-minute log:** one {args.long:.0f} s office log "
-        f"({long_mb:.1f} MB in, {long_out_mb:.1f} MB out), serial: {lo.wall_s:.1f} s for the "
-        f"whole job, {lo.cpu_s:.1f} s localization CPU.",
+        f"**Per-log cost of a {args.long / 60:g}-minute log:** one {args.long:.0f} s office "
+        f"log ({long_mb:.1f} MB in, {long_out_mb:.1f} MB out), serial: {lo.wall_s:.1f} s wall "
+        f"for the whole job, {lo.job_cpu_s:.1f} s CPU for the whole job, {lo.cpu_s:.1f} s of "
+        "it the localization loop.",
+        "",
+        f"## Estimate: 1,000 logs of {args.long / 60:g} minutes",
+        "",
+        f"Per log: the whole job's CPU time on one core ({lo.job_cpu_s:.1f} s; CPU rather "
+        "than wall time, which the shared machine inflates) plus the Dask path's per-log "
+        f"overhead ({max(d1['overhead'], 0.0):.2f} s). N single-threaded workers on N "
+        "dedicated cores, each log independent, so the time is 1,000 × per-log cost / N:",
+        "",
+        "| workers N | hours for 1,000 logs | logs read per second | input read [MB/s] |",
+        "|---:|---:|---:|---:|",
+    ]
+    per_log = lo.job_cpu_s + max(d1["overhead"], 0.0)
+    for n in (1, 2, 8, 16, 32, 64, 128):
+        lines.append(f"| {n} | {1000 * per_log / n / 3600:.2f} | {n / per_log:.2f} | "
+                     f"{n * long_mb / per_log:.1f} |")
+    eff = by["dask1"]["wall"] / by["dask2"]["wall"] / 2
+    lines += [
+        "",
+        f"Data: {1000 * long_mb / 1000:.1f} GB of logs in, {1000 * long_out_mb / 1000:.1f} GB of "
+        "results out for the day. On this shared 2-core machine the measured 2-worker "
+        f"efficiency was {eff:.2f} (Dask, 2 workers against 1), i.e. "
+        f"{1000 * per_log / (2 * eff) / 3600:.1f} h for the day here. Real logs cost more or "
+        "less per minute than the simulated office (a larger map, longer global phases, "
+        "other sensors): scale by their own per-log cost.",
         "",
     ]
     text = "\n".join(lines)

@@ -111,6 +111,7 @@ class Outcome:
     converged_at_s: float | None = None
     cpu_s: float | None = None
     wall_s: float = 0.0  # s, the whole job on its worker (hash, read, localize, write)
+    job_cpu_s: float = 0.0  # s, CPU time of the worker process over the whole job
     worker: str = ""
     setting: tuple[tuple[str, str], ...] = ()
     metrics: dict | None = None
@@ -280,7 +281,7 @@ def run_job(job: Job, cancelled: Callable[[], bool] = _never) -> Outcome:
     from .io.results import read_results, write_results
     from .localize import localize
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     out = Outcome(job.log, job.output, FAILED, setting=job.setting,
                   worker=f"{os.uname().nodename}:{os.getpid()}")
     try:
@@ -338,6 +339,7 @@ def run_job(job: Job, cancelled: Callable[[], bool] = _never) -> Outcome:
             out.message += "\n" + traceback.format_exc()
     finally:
         out.wall_s = time.perf_counter() - t0
+        out.job_cpu_s = time.process_time() - c0
     return out
 
 
@@ -605,6 +607,7 @@ def outcome_dict(o: Outcome) -> dict:
     """An outcome as JSON-ready data (``--json``)."""
     return {"log": o.log, "output": o.output, "status": o.status, "message": o.message or None,
             "cycles": o.cycles, "converged_at_s": o.converged_at_s, "cpu_s": o.cpu_s,
-            "wall_s": round(o.wall_s, 3), "setting": dict(o.setting) or None,
+            "wall_s": round(o.wall_s, 3), "job_cpu_s": round(o.job_cpu_s, 3),
+            "setting": dict(o.setting) or None,
             **({"metrics": o.metrics} if o.metrics is not None else {})}
 
