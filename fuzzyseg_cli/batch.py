@@ -20,8 +20,10 @@ A result records the SHA-256 of its input, of its parameters and the fuzzyseg ve
 (``input_sha256``, ``params_sha256``, ``fuzzyseg_version`` in ``fuzzyseg.run``); a job whose
 result already records the same three is skipped unless ``force``. Ctrl-C or SIGTERM sets a
 cancel flag that the workers check every cycle (on a cluster, every
-:data:`CANCEL_POLL_S`): running jobs stop before writing, queued ones do not start, and
-the outcomes so far come back marked ``interrupted``.
+:data:`CANCEL_POLL_S`; a local pool's workers are also sent SIGTERM by process id):
+running jobs stop before writing, queued ones do not start, and the outcomes so far come
+back marked ``interrupted``. A local worker that dies fails only the log that kills it
+(see :func:`_run_pool`).
 """
 
 from __future__ import annotations
