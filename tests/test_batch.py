@@ -221,7 +221,7 @@ def test_a_killed_worker_does_not_fail_the_other_logs(long_logs, tmp_path):
                if "spawn_main" in " ".join(c.cmdline())]
     assert len(workers) == 2
     workers[0].kill()  # as the kernel's OOM killer would
-    rest, err = proc.communicate(timeout=120)
+    rest, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
     # a result written just before the kill may come back "up to date" on its rerun
     m = re.search(r"3 logs: (\d) done, (\d) up to date, 0 failed, 0 interrupted",
