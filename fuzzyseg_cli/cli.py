@@ -573,7 +573,12 @@ def import_carmen(file: str, out: str | None, map_path: str | None, quiet: bool)
     n = len(log.scans) if log.scans is not None else 0
     gt = "with" if log.ground_truth is not None else "without"
     _say(quiet, f"wrote {target} ({n} scans, {gt} reference poses)")
-    repairs = log.metadata.get("fuzzyseg.import", {}).get("clock_repairs", "none")
+    meta = log.metadata.get("fuzzyseg.import", {})
+    if meta.get("time_base", "logged stamps") != "logged stamps":
+        _say(quiet, f"  time base: {meta['time_base']}")
+    if meta.get("odometry", "measured") != "measured":
+        _say(quiet, f"  raw odometry {meta['odometry']}: the log maps, but cannot be localized")
+    repairs = meta.get("clock_repairs", "none")
     if repairs != "none":
         _say(quiet, f"  records stamped behind the one before them, kept in file order: "
                     f"{repairs}")

@@ -328,6 +328,9 @@ def localize(log: Log, line_map: LineMap, config: Config,
     :class:`RunInfo`. ``progress`` is called as ``progress(done, total)``.
     """
     sensors = sensor_names(sensors)
+    odometry = log.metadata.get("fuzzyseg.import", {}).get("odometry", "measured")
+    if odometry != "measured":
+        raise FuzzysegError(f"the log's raw odometry is {odometry}; cannot localize on it")
     use_laser = "laser" in sensors and log.scans is not None and len(log.scans) > 0
     use_sonar = "sonar" in sensors and log.sonar is not None and len(log.sonar) > 0
     if not (use_laser or use_sonar):

@@ -46,6 +46,7 @@ from __future__ import annotations
 import gzip
 import math
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -73,9 +74,28 @@ class _Scan:
     angle_increment: float
     range_max: float | None
     clock: float = 0.0  # s, the stamp in the stream's repaired (non-decreasing) clock
+    quantum: float = 0.0  # s, the resolution the stamp is printed with (``_quantum``)
 
 
 CLOCK_STEP = 1e-6  # s, a stamp behind the clock is moved to this after it
+# s, the time base of a log whose scan stamps are unusable: one scan per period, in file
+# order. The median scan spacing of the corrected logs whose stamps are usable (Intel
+# 3.35 s, Freiburg 101 2.57 s, Seattle 5.33 s) is of this order.
+NOMINAL_SCAN_PERIOD = 3.0
+BAD_STAMP_SHARE = 0.05  # -, more scan pairs than this not increasing: the stamps are unusable
+RESOLUTION_SHARE = 0.1  # -, a printed resolution above this share of the spacing: unusable
+ODOM_MEASURED_SHARE = 0.5  # -, fewer scan steps with a prediction record: no raw odometry
+
+_STAMP_TOKEN = re.compile(r"^[+-]?(\d*)(?:\.(\d*))?(?:[eE]([+-]?\d+))?$")
+
+
+def _quantum(token: str) -> float:
+    """The resolution [s] a stamp is printed with: ``1.01893e+09`` → 1e4, ``158.415`` → 1e-3."""
+    m = _STAMP_TOKEN.match(token)
+    if m is None:
+        return 0.0
+    decimals = len(m.group(2) or "")
+    return 10.0 ** (int(m.group(3) or 0) - decimals)
 
 
 @dataclass
@@ -86,6 +106,7 @@ class _Parsed:
     # the ODOM records' positions in the stream, per laser kind: index of the scan they follow
     odom_after: dict[str, list[int]] = field(default_factory=lambda: {k: [] for k in _LASER_KINDS})
     truepos: list[tuple[float, np.ndarray]] = field(default_factory=list)
+    truepos_lines: list[int] = field(default_factory=list)
     range_max_param: float | None = None
     clocks: dict[str, float] = field(default_factory=dict)  # s, per stream: latest stamp
     clock_repairs: dict[str, int] = field(default_factory=dict)  # per stream: stamps moved
@@ -136,7 +157,8 @@ def _parse_laser(kind: str, tok: list[str], lineno: int) -> _Scan:
         ranges = _floats(tok[9:9 + n], lineno, kind)
         tail = _floats(tok[i:i + 6] + tok[i + 11:i + 12], lineno, kind)
         return _Scan(lineno, tail[6], np.array(ranges), np.array(tail[0:3]), np.array(tail[3:6]),
-                     start, res, max_range if max_range > 0 else None)
+                     start, res, max_range if max_range > 0 else None,
+                     quantum=_quantum(tok[i + 11]))
     try:
         n = int(tok[1])
     except (ValueError, IndexError):
@@ -146,7 +168,8 @@ def _parse_laser(kind: str, tok: list[str], lineno: int) -> _Scan:
                             "6 pose values and a timestamp)")
     vals = _floats(tok[2:n + 9], lineno, kind)
     return _Scan(lineno, vals[n + 6], np.array(vals[:n]), np.array(vals[n:n + 3]),
-                 np.array(vals[n + 3:n + 6]), -math.pi / 2, _carmen_increment(n), None)
+                 np.array(vals[n + 3:n + 6]), -math.pi / 2, _carmen_increment(n), None,
+                 quantum=_quantum(tok[n + 8]))
 
 
 def _parse(lines, source: str) -> _Parsed:
@@ -173,6 +196,7 @@ def _parse(lines, source: str) -> _Parsed:
                     raise FuzzysegError(f"line {lineno}: malformed TRUEPOS record")
                 v = _floats(tok[1:8], lineno, kind)
                 p.truepos.append((p.tick(kind, v[6]), np.array(v[0:3])))
+                p.truepos_lines.append(lineno)
             elif kind == "PARAM":
                 if len(tok) >= 3 and "front_laser_max" in tok[1]:
                     try:
@@ -209,6 +233,51 @@ def _track(stamps: np.ndarray, poses: np.ndarray, frame: str,
                      velocities=vel)
 
 
+def _judge_stamps(scans: list[_Scan]) -> str:
+    """Why the scans' stamps cannot be the log's time base, or ``""`` when they can.
+
+    Unusable: more than ``BAD_STAMP_SHARE`` of the scans stamped zero or negative, or of
+    consecutive scans not increasing (repeated or stepping back), or a printed resolution
+    coarser than ``RESOLUTION_SHARE`` of the median spacing of the scans.
+    """
+    n = len(scans)
+    if n < 2:
+        return ""
+    t = np.array([s.stamp for s in scans])
+    d = np.diff(t)
+    bad = int((t <= 0.0).sum())
+    if bad > BAD_STAMP_SHARE * n:
+        return f"{bad} of {n} scan stamps are zero or negative"
+    flat = int((d <= 0.0).sum())
+    if flat > BAD_STAMP_SHARE * (n - 1):
+        return f"{flat} of {n - 1} scan stamps repeat or step back"
+    spacing = float(np.median(d[d > 0.0]))
+    resolution = float(np.median([s.quantum for s in scans]))
+    if resolution > RESOLUTION_SHARE * spacing:
+        return (f"scan stamps printed to {resolution:g} s against a median scan spacing of "
+                f"{spacing:g} s")
+    return ""
+
+
+def _file_order_clock(p: _Parsed, scans: list[_Scan]) -> None:
+    """Replace every record's time by its place in the file: scan ``i`` at
+    ``(i + 1) · NOMINAL_SCAN_PERIOD``, the records between two scans evenly between them."""
+    lines = [s.line for s in scans]
+    last = max(lines + [o[0] for o in p.odom] + p.truepos_lines) + 1
+    times = NOMINAL_SCAN_PERIOD * np.arange(1, len(scans) + 1)
+    xp = np.concatenate([[0.0], lines, [last]])
+    fp = np.concatenate([[0.0], times, [times[-1] + NOMINAL_SCAN_PERIOD]])
+
+    def at(line: int) -> float:
+        return float(np.interp(line, xp, fp))
+
+    for s in scans:
+        s.stamp = s.clock = at(s.line)
+    p.odom = [(ln, at(ln), q, tv, rv, at(ln)) for ln, _, q, tv, rv, _ in p.odom]
+    p.truepos = [(at(ln), q) for ln, (_, q) in zip(p.truepos_lines, p.truepos, strict=True)]
+    p.clock_repairs = {}
+
+
 def read_carmen(path: str | os.PathLike[str]) -> Log:
     """Read a CARMEN ``.log`` / ``.log.gz`` into a :class:`Log` (see the module docstring).
 
@@ -232,6 +301,11 @@ def read_carmen(path: str | os.PathLike[str]) -> Log:
         raise FuzzysegError(f"{path}: not a CARMEN log (no ODOM, FLASER, RLASER or ROBOTLASER1 "
                             "records)")
     scans = p.scans[kind] if kind else []
+    unusable = _judge_stamps(scans)
+    if unusable:
+        _file_order_clock(p, scans)
+    time_base = (f"file order, one scan every {NOMINAL_SCAN_PERIOD:g} s ({unusable})"
+                 if unusable else "logged stamps")
 
     laser = None
     mount = np.zeros(3)
@@ -252,9 +326,10 @@ def read_carmen(path: str | os.PathLike[str]) -> Log:
                            float(first.angle_increment), 0.0, float(range_max), mount,
                            frame_id="laser")
 
-    corrected, odom, ground_truth = False, None, None
+    corrected, odom, ground_truth, odometry = False, None, None, "measured"
     if scans and p.odom:
-        corrected, odom, ground_truth = _recover_corrected(p, kind, scans, mount)
+        corrected, odom, ground_truth, odometry = _recover_corrected(p, kind, scans, mount,
+                                                                     bool(unusable))
     if odom is None:
         stamps = [o[5] for o in p.odom] + [s.clock for s in scans]
         poses = [o[2] for o in p.odom] + [s.robot_pose for s in scans]
@@ -270,6 +345,7 @@ def read_carmen(path: str | os.PathLike[str]) -> Log:
             "scans": str(len(scans)), "beams": str(laser.ranges.shape[1] if laser else 0),
             "odom_records": str(len(p.odom)), "odom_poses": str(len(odom)),
             "corrected": "true" if corrected else "false",
+            "time_base": time_base, "odometry": odometry,
             "clock_repairs": " ".join(f"{k} {v}" for k, v in p.clock_repairs.items()) or "none",
             "ground_truth": ("scan poses (corrected log)" if corrected
                              else "TRUEPOS" if ground_truth is not None else "none")}
@@ -277,9 +353,17 @@ def read_carmen(path: str | os.PathLike[str]) -> Log:
                metadata={"fuzzyseg.import": meta})
 
 
-def _recover_corrected(p: _Parsed, kind: str, scans: list[_Scan], mount: np.ndarray
-                       ) -> tuple[bool, PoseTrack | None, PoseTrack | None]:
-    """Detect a GMapping-corrected log and recover its raw odometry (module docstring)."""
+def _recover_corrected(p: _Parsed, kind: str, scans: list[_Scan], mount: np.ndarray,
+                       file_order: bool = False
+                       ) -> tuple[bool, PoseTrack | None, PoseTrack | None, str]:
+    """Detect a GMapping-corrected log and recover its raw odometry (module docstring).
+
+    The last value is ``"measured"``, or ``"missing …"`` when fewer than
+    ``ODOM_MEASURED_SHARE`` of the scan steps have a prediction record (the odometry of the
+    others would be no motion, silently wrong: the localizer refuses such a log).
+    With ``file_order`` the stamps say nothing: the prediction is the last ODOM record
+    before the next scan.
+    """
     n = len(scans)
     after = np.array(p.odom_after[kind])  # for each ODOM record: index of the scan before it
     odom_poses = np.array([o[2] for o in p.odom])
@@ -296,8 +380,9 @@ def _recover_corrected(p: _Parsed, kind: str, scans: list[_Scan], mount: np.ndar
             d[2] = wrap_angle(d[2])
             anchored[k] = bool(np.all(np.abs(d) < ANCHOR_TOL))
     if n < 2 or anchored[:-1].mean() < CORRECTED_FRACTION:
-        return False, None, None
+        return False, None, None, "measured"
     inc = np.zeros((n, 3))
+    measured = 0
     for k in range(n - 1):
         # ODOM records between scan k and scan k+1; the re-anchoring one is the pose k itself
         lo, hi = firsts[k], firsts[k + 1]
@@ -305,8 +390,12 @@ def _recover_corrected(p: _Parsed, kind: str, scans: list[_Scan], mount: np.ndar
             continue  # no odometry between the scans: no motion measured
         cand = np.arange(lo, hi)
         if anchored[k]:
-            cand = cand[1:] if len(cand) > 1 else cand
-        same = cand[np.abs(odom_stamps[cand] - scans[k + 1].stamp) < 1e-6]
+            if len(cand) == 1:
+                continue  # only the re-anchoring record: no prediction, no motion measured
+            cand = cand[1:]
+        measured += 1
+        same = ([] if file_order else
+                cand[np.abs(odom_stamps[cand] - scans[k + 1].stamp) < 1e-6])
         j = same[-1] if len(same) else cand[-1]
         pred = compose(odom_poses[j], inverse(mount))
         inc[k + 1] = relative(ref[k], pred)
@@ -314,4 +403,8 @@ def _recover_corrected(p: _Parsed, kind: str, scans: list[_Scan], mount: np.ndar
     for k in range(1, n):
         raw[k] = compose(raw[k - 1], inc[k])
     stamps = np.array([s.clock for s in scans])
-    return True, _track(stamps, raw, "odom"), _track(stamps, ref, "map")
+    odometry = "measured"
+    if measured < ODOM_MEASURED_SHARE * (n - 1):
+        odometry = (f"missing (only {measured} of {n - 1} scan steps have an odometry "
+                    "prediction record)")
+    return True, _track(stamps, raw, "odom"), _track(stamps, ref, "map"), odometry

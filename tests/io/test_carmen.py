@@ -85,16 +85,89 @@ def test_corrected_log_recovers_raw_odometry(tmp_path):
 def test_scans_keep_file_order_when_the_clock_steps_back(tmp_path):
     """A scan stamped behind the one before it (the host clock stepped back) stays in its
     place in the file, 1 µs after that one; it is not resorted before it."""
+    stamps = [1.0 + k for k in range(30)]
+    stamps[2] = 1.5  # one scan of 30 stamped behind the one before it
     lines = [_flaser([float(k + 1)] * 180, (k, 0, 0), (k, 0, 0), t)
-             for k, t in enumerate([1.0, 2.0, 1.5, 3.0])]
+             for k, t in enumerate(stamps)]
     path = tmp_path / "back.log"
     path.write_text("\n".join(lines) + "\n")
     log = read_carmen(path)
-    assert log.scans.stamps_ns.tolist() == [1_000_000_000, 2_000_000_000, 2_000_001_000,
-                                            3_000_000_000]
-    assert log.scans.ranges[:, 0].tolist() == [1.0, 2.0, 3.0, 4.0]
-    assert log.odom.poses[:, 0].tolist() == [0.0, 1.0, 2.0, 3.0]
-    assert log.metadata["fuzzyseg.import"]["clock_repairs"] == "FLASER 1"
+    assert log.scans.stamps_ns[:4].tolist() == [1_000_000_000, 2_000_000_000, 2_000_001_000,
+                                                4_000_000_000]
+    assert log.scans.ranges[:4, 0].tolist() == [1.0, 2.0, 3.0, 4.0]
+    assert log.odom.poses[:4, 0].tolist() == [0.0, 1.0, 2.0, 3.0]
+    meta = log.metadata["fuzzyseg.import"]
+    assert meta["clock_repairs"] == "FLASER 1"
+    assert meta["time_base"] == "logged stamps"  # one step back does not spoil the stamps
+
+
+def _corrected_lines(stamps: list[str], predictions: bool = True) -> list[str]:
+    """A corrected log of len(stamps) scans 1 m apart along x, stamps as printed; the raw
+    odometry says 0.9 m per step. ``predictions=False``: only the re-anchoring ODOM lines."""
+    lines = []
+    for k, t in enumerate(stamps):
+        if k and predictions:
+            lines.append(f"ODOM {_fmt((k - 1 + 0.9, 0, 0))} 0.3 0 0 {t} host {t}")
+        pose = _fmt((float(k), 0.0, 0.0))
+        lines.append(f"FLASER 180 {_fmt([2.0] * 180)} {pose} {pose} {t} host {t}")
+        lines.append(f"ODOM {pose} 0 0 0 0 host 0")
+    return lines
+
+
+@pytest.mark.parametrize("stamps, why", [
+    (["1.01893e+09"] * 40, "39 of 39 scan stamps repeat"),  # Belgioioso: all equal
+    # a held-out log's %g stamps, not all equal: a step of 1e4 s now and then
+    (["1.01893e+09"] * 20 + ["1.01894e+09"] * 20, "38 of 39 scan stamps repeat"),
+    (["0"] * 40, "40 of 40 scan stamps are zero"),  # Örebro's scans
+    # Infinite Corridor: four negative stamps, then one value printed 1,937 times
+    (["-0.445999", "-0.913", "-1.343", "-1.82"] + ["4.29497e+09"] * 96,
+     "98 of 99 scan stamps repeat"),
+    # increasing, but printed to 1e4 s with scans about that far apart
+    ([f"{1.0189e9 + 1e4 * k:.5e}" for k in range(40)], "printed to 10000 s"),
+])
+def test_unusable_stamps_give_a_file_order_time_base(tmp_path, stamps, why):
+    path = tmp_path / "c.gfs.log"
+    path.write_text("\n".join(_corrected_lines(stamps)) + "\n")
+    log = read_carmen(path)
+    meta = log.metadata["fuzzyseg.import"]
+    assert meta["time_base"].startswith("file order, one scan every 3 s")
+    assert why in meta["time_base"]
+    n = len(stamps)
+    assert log.scans.stamps_ns.tolist() == [3_000_000_000 * (k + 1) for k in range(n)]
+    assert len(log.ground_truth) == n and len(log.odom) == n
+    assert log.ground_truth.poses[:, 0].tolist() == pytest.approx(list(range(n)))
+    steps = relative(log.odom.poses[:-1], log.odom.poses[1:])
+    assert steps[:, 0] == pytest.approx([0.9] * (n - 1), abs=1e-5)  # the raw odometry
+    assert meta["odometry"] == "measured"
+
+
+def test_usable_stamps_keep_their_time(tmp_path):
+    """Freiburg-like %g stamps: 1e-3 s resolution against seconds between scans."""
+    stamps = [f"{158.415 + 2.5 * k:g}" for k in range(40)]
+    log = read_carmen(_write(tmp_path, _corrected_lines(stamps)))
+    assert log.metadata["fuzzyseg.import"]["time_base"] == "logged stamps"
+    assert log.scans.stamps_ns[1] == 160_915_000_000
+
+
+def test_missing_odometry_predictions_are_said_and_refused(tmp_path):
+    """Örebro: only the re-anchoring ODOM lines, no prediction of the next scan. The log
+    maps (its reference poses are there), but localizing it on no motion is refused."""
+    from fuzzyseg_cli.config import load_config
+    from fuzzyseg_cli.io.linemap import LineMap
+    from fuzzyseg_cli.localize import localize
+    log = read_carmen(_write(tmp_path, _corrected_lines(["0"] * 30, predictions=False)))
+    meta = log.metadata["fuzzyseg.import"]
+    assert meta["odometry"].startswith("missing (only 0 of 29 scan steps")
+    assert len(log.ground_truth) == 30
+    line_map = LineMap([[0.0, -3.0]], [[30.0, -3.0]], ["wall"])
+    with pytest.raises(FuzzysegError, match="raw odometry is missing"):
+        localize(log, line_map, load_config(None, ()), ("laser",))
+
+
+def _write(tmp_path: Path, lines: list[str]) -> Path:
+    path = tmp_path / "c.gfs.log"
+    path.write_text("\n".join(lines) + "\n")
+    return path
 
 
 def test_robotlaser1_parameters_and_gzip(tmp_path):
