@@ -260,6 +260,87 @@ def run_olin(data: Path, work: Path, figures: Path) -> dict:
     return out
 
 
+# --- every CARMEN log, from several starts (library calls, one process) -------------------
+
+CARMEN_LOGS = ("intel", "freiburg-101", "seattle", "belgioioso", "orebro", "infinite-corridor")
+STARTS = (0, 100, 200, 300)  # scans dropped before global localization starts
+MIN_REMAINING = 100  # a start is run only when this many scans remain after it
+CONVERGED_OFF_M = 0.5  # m, a cycle flagged converged this far off is a confident wrong pose
+
+
+def carmen_prepare(data: Path, name: str, config) -> tuple:  # noqa: ANN001
+    """Import ``carmen/<name>-corrected.log.gz`` and map it from its reference poses (laser):
+    ``(log, line_map, facts)``."""
+    from fuzzyseg_cli.fusion import build_global_map
+    from fuzzyseg_cli.io.carmen import read_carmen
+    from fuzzyseg_cli.segments import median_scan_step
+
+    t0 = time.process_time()
+    log = read_carmen(data / "carmen" / f"{name}-corrected.log.gz")
+    line_map = build_global_map(log, log.ground_truth, config, ("laser",))
+    meta = log.metadata["fuzzyseg.import"]
+    ref = log.ground_truth.poses
+    x0, y0, x1, y1 = line_map.bounds(0.0)
+    facts = {"scans": len(log.scans), "beams": int(log.scans.ranges.shape[1]),
+             "path_m": float(np.hypot(*np.diff(ref[:, :2], axis=0).T).sum()),
+             "median_step_m": median_scan_step(log), "time_base": meta["time_base"],
+             "odometry": meta["odometry"], "map_segments": len(line_map),
+             "map_box_m": (float(x1 - x0), float(y1 - y0)),
+             "map_cpu_s": time.process_time() - t0}
+    return log, line_map, facts
+
+
+def carmen_start(log: Log, line_map: LineMap, config, k: int) -> dict:  # noqa: ANN001
+    """Global localization from scan ``k`` on (laser only), scored from its first converged
+    cycle against the reference: the figures of the issue's targets."""
+    import dataclasses
+
+    from fuzzyseg_cli.localize import localize
+    from fuzzyseg_cli.report.metrics import run_errors
+
+    sc = log.scans
+    part = dataclasses.replace(log, scans=dataclasses.replace(
+        sc, stamps_ns=sc.stamps_ns[k:], ranges=sc.ranges[k:]))
+    run = localize(part, line_map, config, ("laser",))
+    err = run_errors(run)
+    f = err["first_converged"]
+    e = run.estimates
+    row = {"start": k, "cycles": len(e), "converged": f is not None,
+           "cpu_s": float(run.run_info["cpu_s"])}
+    if f is None:
+        return row
+    pe, he = err["position_error_m"][f:], err["heading_error_deg"][f:]
+    conv = e.converged[f:]
+    area = ((e.box_x[f:, 1] - e.box_x[f:, 0]) * (e.box_y[f:, 1] - e.box_y[f:, 0]))[conv]
+    row.update(scans_to_converge=f, pos_mean=float(pe.mean()), pos_max=float(pe.max()),
+               heading_mean=float(he.mean()), heading_max=float(he.max()),
+               contained=float(err["contained"][f:].mean()),
+               converged_off=int(np.sum(conv & (pe > CONVERGED_OFF_M))),
+               converged_share=float(conv.mean()),
+               box_median_m2=float(np.median(area)) if len(area) else float("nan"))
+    return row
+
+
+def carmen_meets(row: dict) -> list[str]:
+    """The issue's targets a start's row misses, each as 'quantity value > target'."""
+    if not row["converged"]:
+        return ["never converged"]
+    out = []
+    checks = [("scans to converge", row["scans_to_converge"], 100, "d"),
+              ("position mean [m]", row["pos_mean"], 0.08, ".3f"),
+              ("position max [m]", row["pos_max"], 0.6, ".2f"),
+              ("heading mean [°]", row["heading_mean"], 2.0, ".2f"),
+              ("heading max [°]", row["heading_max"], 15.0, ".1f"),
+              ("cycles converged > 0.5 m off", row["converged_off"], 0, "d"),
+              ("median converged box [m²]", row["box_median_m2"], 1.0, ".2f")]
+    for name, v, target, fmt in checks:
+        if v > target:
+            out.append(f"{name} {format(v, fmt)} > {format(target, 'g')}")
+    if row["contained"] < 0.95:
+        out.append(f"box holds reference {row['contained']:.1%} < 95%")
+    return out
+
+
 # --- the table and the document ---------------------------------------------------------
 
 TARGETS = {"intel_pos_mean_m": 0.15, "intel_pos_max_m": 0.6, "intel_heading_mean_deg": 3.0,

@@ -165,6 +165,14 @@ class FusionConfig:
     inflate_support_per_m: float = 0.05  # m/m, k4: support half-width growth
     # --- local map: what is dropped
     max_travel: float = 6.0  # m, drop a segment not updated for this much travel (stale)
+    sparse_step: float = 0.25  # m, a log whose consecutive scans are farther apart than this
+    #   (median odometric step; CARMEN corrected logs 0.45-1.05 m, 10 Hz logs ~0.03 m) is
+    #   sparse: its local map holds the current scan's segments only (max_travel capped at
+    #   this), because a segment fused from two scans is bent by the odometry's heading error
+    #   between them (Intel: 2.6 deg median per step; fused over 6 m, position max 16.7 m),
+    #   and its map is extracted with laser.n_min (not global_laser_n_min): a sparse log sees
+    #   each place from a handful of scans, too few to outvote clutter (Intel with 6 beams:
+    #   position max 12.6 m)
     max_t_rho: float = 0.5  # m, drop a segment whose tρ support half-width exceeds this
     min_length: float = 0.15  # m, drop shorter segments (too short to give an orientation)
     # --- global map (fuzzyseg map)
@@ -256,6 +264,9 @@ class GridConfig:
     # --- predict (blur per applied motion)
     blur_min: float = 0.01  # m, minimum position blur per predict, owed until it adds up to a
     #   cell (never sharpen by motion alone)
+    blur_per_rad: float = 0.10  # m/rad, position blur per radian turned (AMCL's alpha4:
+    #   translation error from rotation): the CARMEN logs' per-step position error does not
+    #   shrink with the step's length (turns in place: 5 cm on Intel, 4 cm on Freiburg)
     blur_per_m: float = 0.05  # m/m, position blur per metre travelled (odometric length error
     #   is a few %; 0.10 let corridor plateaus grow 0.6 m per metre, errors up to 1.9 m)
     heading_blur_min_deg: float = 0.5  # deg, minimum heading widening per predict

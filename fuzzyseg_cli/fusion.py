@@ -442,8 +442,12 @@ def build_global_map(log, poses, config: Config, sensors: tuple[str, ...] = ("la
         if progress is not None:
             progress(done, 2 * total)
 
-    ext_config = dataclasses.replace(
-        config, laser=dataclasses.replace(config.laser, n_min=cfg.global_laser_n_min))
+    from .segments import median_scan_step
+
+    n_min = cfg.global_laser_n_min
+    if median_scan_step(log) > cfg.sparse_step:  # a sparse log (config: fusion.sparse_step)
+        n_min = max(n_min, config.laser.n_min)
+    ext_config = dataclasses.replace(config, laser=dataclasses.replace(config.laser, n_min=n_min))
     stamps, laser, sonar = segments_from_log(log, ext_config, sensors=sensors,
                                              progress=extracting)
     n_total = len(stamps)

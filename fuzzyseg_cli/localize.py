@@ -24,6 +24,7 @@ snapshots, the run record); :func:`localize` is both in one call.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections import deque
@@ -58,6 +59,7 @@ from .segments import (
     SonarBatch,
     SonarFeed,
     interpolate_odometry,
+    median_scan_step,
     scan_segments,
     sonar_ring,
 )
@@ -335,6 +337,10 @@ def localize(log: Log, line_map: LineMap, config: Config,
     use_sonar = "sonar" in sensors and log.sonar is not None and len(log.sonar) > 0
     if not (use_laser or use_sonar):
         raise FuzzysegError(f"log has no readings of the sensors {', '.join(sensors)}")
+    fcfg = config.fusion
+    if median_scan_step(log) > fcfg.sparse_step:  # sparse scans: the current scan only
+        config = dataclasses.replace(config, fusion=dataclasses.replace(
+            fcfg, max_travel=min(fcfg.max_travel, fcfg.sparse_step)))
     localizer = Localizer(line_map, config, log.scans if use_laser else None,
                           log.sonar if use_sonar else None)
     return localizer.run(log, sensors, progress)

@@ -7,7 +7,8 @@ of its support (sampled finely enough that neighbouring samples land at most hal
 apart), each sample carrying ``h·μ_T(θ)``. Where several land in one cell the union rule
 applies (overlapping headings → envelope, else the higher). Each trapezoid is rotated by
 ``Δθ``. Then the blur ``B``: a flat square grey-scale dilation of the heights (carrying the
-heading of the maximum) of radius ``blur_min + blur_per_m·distance``, owed until it adds
+heading of the maximum) of radius ``blur_min + blur_per_m·distance + blur_per_rad·|Δθ|``
+(the step's own translation and rotation, like AMCL's α3/α4), owed until it adds
 up to whole cells and then applied as that many cells, and a widening of every heading
 trapezoid by
 ``heading_*_per_rad·|Δθ| + heading_per_m_deg·distance + heading_blur_min_deg``.
@@ -136,11 +137,12 @@ def predict(grid: PossibilityGrid, delta: np.ndarray, config: GridConfig,
 
     Where two moved hypotheses with disjoint headings land in one cell,
     the lower one's height becomes that cell's bias (the union never rules a heading out).
-    The position blur ``blur_min + blur_per_m·distance`` is owed until it adds up to whole
-    cells, then applied as a dilation of that many cells, so that frequent small updates
-    do not blur more than the motion's uncertainty warrants. Only the cells in ``window``
-    (rows r0..r1-1, cols c0..c1-1, see :func:`~fuzzyseg_cli.grid.belief.active_window`) are
-    moved; the rest hold negligible belief and keep it.
+    The position blur ``blur_min + blur_per_m·distance + blur_per_rad·|Δθ|`` is owed until
+    it adds up to whole cells, then applied as a dilation of that many cells, so that frequent
+    small updates do not blur more than the motion's uncertainty warrants. Only the cells in
+    ``window`` (rows r0..r1-1, cols c0..c1-1, see
+    :func:`~fuzzyseg_cli.grid.belief.active_window`) are moved; the rest hold negligible
+    belief and keep it.
     """
     dx, dy, dth = (float(v) for v in delta)
     rows, cols = grid.shape
@@ -148,13 +150,14 @@ def predict(grid: PossibilityGrid, delta: np.ndarray, config: GridConfig,
     dist = math.hypot(dx, dy)
     r0, r1, c0, c1 = window if window is not None else (0, rows, 0, cols)
     # the moved mass may land up to the increment (plus blur) outside the window
-    grow = int(math.ceil((dist + config.blur_min + config.blur_per_m * dist) / cs)) + 1
+    blur = config.blur_min + config.blur_per_m * dist + config.blur_per_rad * abs(dth)
+    grow = int(math.ceil((dist + blur) / cs)) + 1
     r0, r1 = max(0, r0 - grow), min(rows, r1 + grow)
     c0, c1 = max(0, c0 - grow), min(cols, c1 + grow)
     h, c, k, s, bias, ox, oy = _shift(grid.height, grid.heading, grid.core, grid.support,
                                       grid.bias, grid.offset_x, grid.offset_y, rows, cols, cs,
                                       dx, dy, dth, float(config.height_floor), r0, r1, c0, c1)
-    debt = grid.blur_debt + config.blur_min + config.blur_per_m * dist
+    debt = grid.blur_debt + blur
     radius = int(debt / cs)
     if radius >= 1:
         debt -= radius * cs

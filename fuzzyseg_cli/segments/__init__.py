@@ -34,6 +34,18 @@ def interpolate_odometry(odom: PoseTrack, stamps_ns: np.ndarray) -> tuple[np.nda
     return poses, travelled
 
 
+def median_scan_step(log: Log) -> float:
+    """Median odometric distance [m] between consecutive laser scans (0 without two scans).
+
+    How sparse a log's scans are: ~0.03 m for a 10 Hz laser at walking speed, 0.5-1 m for
+    a GMapping-corrected CARMEN log, which keeps only the scans it processed.
+    """
+    if log.scans is None or len(log.scans) < 2 or len(log.odom) == 0:
+        return 0.0
+    poses, _ = interpolate_odometry(log.odom, np.asarray(log.scans.stamps_ns, dtype=np.int64))
+    return float(np.median(np.hypot(*np.diff(poses[:, :2], axis=0).T)))
+
+
 def scan_segments(ranges: np.ndarray, scans: LaserScans, config: LaserSegmentConfig,
                   stamp_ns: int) -> FuzzySegments:
     """Fuzzy segments in ``base_link`` of one scan's ``ranges`` (B,) [m], taken by the laser

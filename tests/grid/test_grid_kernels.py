@@ -57,13 +57,26 @@ def test_predict_moves_a_peak_along_its_heading_and_blurs() -> None:
     assert abs(xs[c] - 2.05) < 0.11 and abs(ys[r] - 2.55) < 0.11  # moved 0.5 m along +y
     assert abs(out.heading[r, c] - (math.pi / 2 + 0.1)) < 1e-3  # heading rotated by Δθ
     assert out.core[r, c] > 0.02 and out.support[r, c] > 0.05  # heading widened
-    # the position blur (blur_min + blur_per_m · 0.5 m) is less than a cell: owed, not lost
-    assert out.blur_debt == pytest.approx(cfg.blur_min + cfg.blur_per_m * 0.5)
+    # the position blur (blur_min + blur_per_m · 0.5 m + blur_per_rad · 0.1 rad) is less
+    # than a cell: owed, not lost
+    assert out.blur_debt == pytest.approx(cfg.blur_min + cfg.blur_per_m * 0.5
+                                          + cfg.blur_per_rad * 0.1)
     assert (out.height >= 0.99).sum() == 1
     # once the debt adds up to a cell, the peak dilates by one cell each way
     predict(out, np.array([1.5, 0.0, 0.0]), cfg)
     assert (out.height >= 0.99).sum() >= 9
     assert out.blur_debt < cfg.cell_size
+
+
+def test_predict_blur_grows_with_the_turn() -> None:
+    """A turn in place owes position blur too (AMCL's alpha4), standing still only blur_min."""
+    cfg = GridConfig()
+    g = PossibilityGrid.ignorance(BOX, cfg)
+    _peak(g, 2.05, 2.05, 0.0)
+    turned = predict(g, np.array([0.0, 0.0, 0.6]), cfg)
+    straight = predict(g, np.array([0.0, 0.0, 0.0]), cfg)
+    assert turned.blur_debt == pytest.approx(cfg.blur_min + cfg.blur_per_rad * 0.6)
+    assert straight.blur_debt == pytest.approx(cfg.blur_min)
 
 
 def test_predict_spreads_a_vague_heading_in_every_direction() -> None:

@@ -152,8 +152,8 @@ def test_usable_stamps_keep_their_time(tmp_path):
 def test_missing_odometry_predictions_are_said_and_refused(tmp_path):
     """Örebro: only the re-anchoring ODOM lines, no prediction of the next scan. The log
     maps (its reference poses are there), but localizing it on no motion is refused."""
-    from fuzzyseg_cli.config import load_config
-    from fuzzyseg_cli.io.linemap import LineMap
+    from fuzzyseg_cli.io.configfile import load_config
+    from fuzzyseg_cli.linemap import LineMap
     from fuzzyseg_cli.localize import localize
     log = read_carmen(_write(tmp_path, _corrected_lines(["0"] * 30, predictions=False)))
     meta = log.metadata["fuzzyseg.import"]

@@ -86,3 +86,20 @@ def test_unknown_or_missing_sensors_are_user_errors():
         segments_from_log(log, Config())
     stamps, laser, sonar = segments_from_log(log, Config(), sensors=("laser",))
     assert sum(len(s) for s in laser) > 0 and all(len(s) == 0 for s in sonar)
+
+
+def test_median_scan_step_tells_dense_from_sparse_scans():
+    """10 Hz scans at 0.5 m/s are 5 cm apart; every tenth of them is a sparse log (0.5 m),
+    which the local map and the map builder treat as such (fusion.sparse_step)."""
+    import dataclasses
+
+    from fuzzyseg_cli.segments import median_scan_step
+
+    log = corridor_log()
+    assert median_scan_step(log) == pytest.approx(0.05, abs=1e-6)
+    s = log.scans
+    sparse = dataclasses.replace(log, scans=dataclasses.replace(
+        s, stamps_ns=s.stamps_ns[::10], ranges=s.ranges[::10]))
+    assert median_scan_step(sparse) == pytest.approx(0.5, abs=1e-6)
+    assert median_scan_step(sparse) > Config().fusion.sparse_step > median_scan_step(log)
+    assert median_scan_step(corridor_log(with_scans=False)) == 0.0
