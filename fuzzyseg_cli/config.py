@@ -197,6 +197,9 @@ class GridConfig:
     """The 2½-D fuzzy possibility grid (docs/method.md §5) and the localization loop."""
 
     cell_size: float = 0.10  # m, grid resolution (the paper's 10 cm)
+    belief: str = "hypotheses"  # -, "hypotheses": two disjoint heading trapezoids per cell
+    #   (a corridor's two directions both survive at one cell; docs/method.md); "paper": the
+    #   paper's one trapezoid per cell
     margin: float = 0.5  # m, grid = map bounding box grown by this on every side
     # --- sensor model (observe)
     laser_range: float = 8.0  # m, laser walls farther than this are not visible (capped by log)

@@ -12,9 +12,17 @@ Each cell ``(row, col)`` covers ``[x0 + col·s, x0 + (col+1)·s) × [y0 + row·s
 * ``offset_x``, ``offset_y``: where in the cell the mass sits [cells], carried by predict.
 
 The possibility of a full pose is read as ``π(x, y, θ) = max(b, h·μ_T(θ))`` where μ_T is
-the cell's heading trapezoid. Asymmetric envelopes (from intersections) are stored as the
-smallest symmetric trapezoid containing them, so a stored set never rules a heading out
-that the exact set allows.
+the cell's heading trapezoid.
+
+**Two hypotheses per cell** (``grid.belief = "hypotheses"``, the default; docs/method.md):
+a second, disjoint heading trapezoid ``height2``, ``heading2``, ``core2``, ``support2`` with
+``height2 ≤ height``, so that π = max(b, h·μ_T(θ), h2·μ_T2(θ)). In a corridor the two
+opposite directions along it are both possible at one cell; with one trapezoid the lower
+one becomes the bias, which does not move with the robot, and the true pose is lost.
+``grid.belief = "paper"`` keeps the paper's one trapezoid (the second slot stays empty).
+
+Asymmetric envelopes (from intersections) are stored as the smallest symmetric trapezoid
+containing them, so a stored set never rules a heading out that the exact set allows.
 """
 
 from __future__ import annotations
@@ -46,6 +54,10 @@ class PossibilityGrid:
     offset_x: np.ndarray | None = None
     offset_y: np.ndarray | None = None
     blur_debt: float = 0.0
+    height2: np.ndarray | None = None
+    heading2: np.ndarray | None = None
+    core2: np.ndarray | None = None
+    support2: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         # Sub-cell position of each cell's mass [cells, in -0.5..0.5] relative to the cell
@@ -55,6 +67,11 @@ class PossibilityGrid:
             self.offset_x = np.zeros(self.height.shape, np.float32)
         if self.offset_y is None:
             self.offset_y = np.zeros(self.height.shape, np.float32)
+        if self.height2 is None:  # the second hypothesis: empty (height 0)
+            self.height2 = np.zeros(self.height.shape, np.float32)
+            self.heading2 = np.zeros(self.height.shape, np.float32)
+            self.core2 = np.zeros(self.height.shape, np.float32)
+            self.support2 = np.zeros(self.height.shape, np.float32)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -65,6 +82,9 @@ class PossibilityGrid:
         """Total ignorance over the map bounds plus ``config.margin``: h = 1, any heading."""
         if config.cell_size <= 0:
             raise FuzzysegError("grid.cell_size must be positive")
+        if config.belief not in ("hypotheses", "paper"):
+            raise FuzzysegError(f"grid.belief = {config.belief!r}: use \"hypotheses\" or "
+                                "\"paper\"")
         x0, y0, x1, y1 = line_map.bounds(config.margin)
         s = float(config.cell_size)
         cols, rows = max(1, math.ceil((x1 - x0) / s)), max(1, math.ceil((y1 - y0) / s))
@@ -78,7 +98,9 @@ class PossibilityGrid:
     def copy(self) -> PossibilityGrid:
         return replace(self, height=self.height.copy(), heading=self.heading.copy(),
                        core=self.core.copy(), support=self.support.copy(), bias=self.bias.copy(),
-                       offset_x=self.offset_x.copy(), offset_y=self.offset_y.copy())
+                       offset_x=self.offset_x.copy(), offset_y=self.offset_y.copy(),
+                       height2=self.height2.copy(), heading2=self.heading2.copy(),
+                       core2=self.core2.copy(), support2=self.support2.copy())
 
     def cell_centres(self) -> tuple[np.ndarray, np.ndarray]:
         """x (cols,) and y (rows,) of the cell centres in ``map`` [m]."""
@@ -99,7 +121,9 @@ class PossibilityGrid:
         if not (0 <= r < rows and 0 <= c < cols):
             return 0.0
         return float(max(self.bias[r, c], self.height[r, c] * trap_mu(
-            float(self.heading[r, c]), float(self.core[r, c]), float(self.support[r, c]), theta)))
+            float(self.heading[r, c]), float(self.core[r, c]), float(self.support[r, c]), theta),
+            self.height2[r, c] * trap_mu(float(self.heading2[r, c]), float(self.core2[r, c]),
+                                         float(self.support2[r, c]), theta)))
 
 
 def active_window(grid: PossibilityGrid, threshold: float, margin: int
@@ -216,3 +240,48 @@ def trap_intersect(c1: float, k1: float, s1: float,
     core = max(0.5 * (c - b), 0.0)
     sup = max(m - a, e - m, core)
     return h, wrap(c1 + m), core, min(sup, FULL)
+
+
+@_jit
+def overlaps(c1: float, k1: float, s1: float, c2: float, k2: float, s2: float) -> bool:
+    """Whether two symmetric heading trapezoids share any heading."""
+    return k1 >= FULL or k2 >= FULL or abs(wrap(c2 - c1)) < s1 + s2
+
+
+@_jit
+def insert2(h1: float, c1: float, k1: float, s1: float, h2: float, c2: float, k2: float,
+            s2: float, h: float, c: float, k: float, s: float, absorb: float
+            ) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """Add the hypothesis ``h·T(c, k, s)`` to a cell's two slots (``h1 ≥ h2``, disjoint).
+
+    A hypothesis overlapping a slot widens it to the envelope when it reaches ``absorb`` times
+    that slot's height (else it is dropped); a disjoint one
+    takes the second slot when it beats it. Returns the two slots and the height dropped
+    (the caller keeps it as a floor for every heading: the bias)."""
+    if h <= 0.0:
+        return h1, c1, k1, s1, h2, c2, k2, s2, 0.0
+    if h1 <= 0.0:
+        return h, c, k, s, 0.0, 0.0, 0.0, 0.0, 0.0
+    if overlaps(c1, k1, s1, c, k, s):
+        if h < absorb * h1:
+            return h1, c1, k1, s1, h2, c2, k2, s2, h
+        a, b, d, e, _ = trap_union(h1, c1, k1, s1, h, c, k, s)
+        if h2 > 0.0 and overlaps(b, d, e, c2, k2, s2):  # the widened slot reaches slot 2
+            a, b, d, e, _ = trap_union(a, b, d, e, h2, c2, k2, s2)
+            return a, b, d, e, 0.0, 0.0, 0.0, 0.0, 0.0
+        return a, b, d, e, h2, c2, k2, s2, 0.0
+    if h2 > 0.0 and overlaps(c2, k2, s2, c, k, s):
+        if h < absorb * h2:
+            return h1, c1, k1, s1, h2, c2, k2, s2, h
+        a, b, d, e, _ = trap_union(h2, c2, k2, s2, h, c, k, s)
+        if overlaps(c1, k1, s1, b, d, e):
+            a, b, d, e, _ = trap_union(h1, c1, k1, s1, a, b, d, e)
+            return a, b, d, e, 0.0, 0.0, 0.0, 0.0, 0.0
+        if a > h1:
+            return a, b, d, e, h1, c1, k1, s1, 0.0
+        return h1, c1, k1, s1, a, b, d, e, 0.0
+    if h > h1:
+        return h, c, k, s, h1, c1, k1, s1, h2
+    if h > h2:
+        return h1, c1, k1, s1, h, c, k, s, h2
+    return h1, c1, k1, s1, h2, c2, k2, s2, h

@@ -108,22 +108,39 @@ def _mass_positions(grid: PossibilityGrid, rr: np.ndarray, cc: np.ndarray
     return xs[cc] + cs * grid.offset_x[rr, cc], ys[rr] + cs * grid.offset_y[rr, cc]
 
 
+def _headings(grid: PossibilityGrid, rr: np.ndarray, cc: np.ndarray, ref: float,
+              level: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per cell (rr, cc): the heading centre [rad] and core half-width of the hypothesis
+    nearer ``ref`` among the first one and a second one reaching ``level``."""
+    th = grid.heading[rr, cc].astype(float)
+    core = grid.core[rr, cc].astype(float)
+    alt = grid.height2[rr, cc] >= level
+    if alt.any():
+        th2 = grid.heading2[rr, cc].astype(float)
+        closer = alt & (np.abs(wrap_angle(th2 - ref)) < np.abs(wrap_angle(th - ref)))
+        th = np.where(closer, th2, th)
+        core = np.where(closer, grid.core2[rr, cc].astype(float), core)
+    return th, core
+
+
 def _centre(grid: PossibilityGrid, rr: np.ndarray, cc: np.ndarray, px: np.ndarray,
-            py: np.ndarray, theta_if_vague: float) -> tuple[float, float, float]:
+            py: np.ndarray, theta_if_vague: float, level: float = 2.0
+            ) -> tuple[float, float, float]:
     """Centre of gravity (weights h) of cells (rr, cc) at mass positions (px, py), and the
     circular mean of their heading centres leaving out vague cells (``theta_if_vague``
-    when all are vague) [m, m, rad]."""
+    when all are vague) [m, m, rad]. A cell whose second hypothesis reaches ``level`` gives
+    the heading of the one nearer ``theta_if_vague``."""
     w = grid.height[rr, cc].astype(float)
     x, y = float((w * px).sum() / w.sum()), float((w * py).sum() / w.sum())
-    wt = w * (grid.core[rr, cc] < FULL)
+    th, core = _headings(grid, rr, cc, theta_if_vague, level)
+    wt = w * (core < FULL)
     if wt.sum() <= 0:
         return x, y, theta_if_vague
-    th = grid.heading[rr, cc].astype(float)
     return x, y, float(math.atan2((wt * np.sin(th)).sum(), (wt * np.cos(th)).sum()))
 
 
-def _tracked(grid: PossibilityGrid, top: np.ndarray, prior: np.ndarray, radius: float
-             ) -> tuple[float, float, float] | None:
+def _tracked(grid: PossibilityGrid, top: np.ndarray, prior: np.ndarray, radius: float,
+             level: float = 2.0) -> tuple[float, float, float] | None:
     """Centre of gravity ``(x, y, θ)`` of the top cells within ``radius`` [m] of ``prior``
     whose heading trapezoid holds the prior's heading, or None when there are none."""
     rows, cols = grid.shape
@@ -136,11 +153,13 @@ def _tracked(grid: PossibilityGrid, top: np.ndarray, prior: np.ndarray, radius: 
     rr, cc = rr + r0, cc + c0
     px, py = _mass_positions(grid, rr, cc)
     off = np.abs(wrap_angle(grid.heading[rr, cc].astype(float) - prior[2]))
-    near = (np.hypot(px - prior[0], py - prior[1]) <= radius) & (
-        (grid.core[rr, cc] >= FULL) | (off <= grid.support[rr, cc]))
+    holds = (grid.core[rr, cc] >= FULL) | (off <= grid.support[rr, cc])
+    off2 = np.abs(wrap_angle(grid.heading2[rr, cc].astype(float) - prior[2]))
+    holds |= (grid.height2[rr, cc] >= level) & (off2 <= grid.support2[rr, cc])
+    near = (np.hypot(px - prior[0], py - prior[1]) <= radius) & holds
     if not near.any():
         return None
-    return _centre(grid, rr[near], cc[near], px[near], py[near], float(prior[2]))
+    return _centre(grid, rr[near], cc[near], px[near], py[near], float(prior[2]), level)
 
 
 def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None = None
@@ -163,7 +182,8 @@ def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None
     r_max, c_max = np.unravel_index(int(np.argmax(h)), h.shape)
     rr, cc = np.nonzero(top & (labels == labels[r_max, c_max]))
     px, py = _mass_positions(grid, rr, cc)
-    x, y, theta = _centre(grid, rr, cc, px, py, 0.0)
+    level = config.peak_threshold * max(hmax, 1e-12)  # a second hypothesis this high counts
+    x, y, theta = _centre(grid, rr, cc, px, py, float(grid.heading[r_max, c_max]), level)
     # a rival: the highest cell farther than rival_distance from the blob
     reach = int(math.ceil(config.rival_distance / cs))
     rows, cols = h.shape
@@ -188,16 +208,18 @@ def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None
         box_t = (-math.pi, math.pi)
     else:
         hr, hc = np.nonzero(h >= thr)
-        hh = h[hr, hc].astype(float)
-        k = grid.core[hr, hc].astype(float)
-        s = grid.support[hr, hc].astype(float)
+        hr2, hc2 = np.nonzero(grid.height2 >= thr)
+        hh = np.concatenate([h[hr, hc], grid.height2[hr2, hc2]]).astype(float)
+        k = np.concatenate([grid.core[hr, hc], grid.core2[hr2, hc2]]).astype(float)
+        s = np.concatenate([grid.support[hr, hc], grid.support2[hr2, hc2]]).astype(float)
         alpha = np.clip(thr / hh, 0.0, 1.0)
         half = np.where(k >= FULL, FULL, s - alpha * (s - k))
-        box_t = heading_interval(grid.heading[hr, hc].astype(float), half)
+        box_t = heading_interval(np.concatenate([grid.heading[hr, hc], grid.heading2[hr2, hc2]]
+                                                ).astype(float), half)
     if (prior is not None and config.track_radius > 0
             and (math.hypot(x - prior[0], y - prior[1]) > config.track_radius
                  or abs(wrap_angle(theta - prior[2])) > math.radians(config.track_angle_deg))):
-        tracked = _tracked(grid, top, np.asarray(prior, float), config.track_radius)
+        tracked = _tracked(grid, top, np.asarray(prior, float), config.track_radius, level)
         if tracked is not None:
             x, y, theta = tracked
     return Estimate(np.array([x, y, theta]), float(min(reliability, 1.0)), converged, box_x,

@@ -15,7 +15,8 @@ For an observed segment ``r = (ρ_o, θ_o, tρ, tθ)`` in ``base_link`` and a ma
   local-map segment carries the odometric drift of the way along it).
 
 The union over ``j`` keeps one heading trapezoid per cell (envelope if they overlap, else
-the higher). The result is sparse: only cells inside some segment's distance band.
+the higher), or two disjoint ones with ``grid.belief = "hypotheses"``. The result is
+sparse: only cells inside some segment's distance band.
 
 **Band index.** For every map segment, the cells that see it, sorted by distance to its
 line: an observation at range ρ only touches the contiguous run of entries with distance
@@ -36,7 +37,7 @@ from ..config import GridConfig
 from ..geometry import line_from_endpoints
 from ..linemap import LineMap
 from ..records import FuzzySegments, Sensor
-from .belief import PossibilityGrid, trap_union, wrap
+from .belief import PossibilityGrid, insert2, trap_union, wrap
 
 LASER_TARGETS = ("wall",)
 LASER_OCCLUDERS = ("wall", "dark")
@@ -78,6 +79,19 @@ class SensorModel:
     support: np.ndarray
     low: np.ndarray
     floor: float
+    # a second, disjoint heading set per cell (grid.belief = "hypotheses"; height2 0: none)
+    height2: np.ndarray | None = None
+    heading2: np.ndarray | None = None
+    core2: np.ndarray | None = None
+    support2: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.height2 is None:
+            n = len(self.cells)
+            self.height2 = np.zeros(n, np.float32)
+            self.heading2 = np.zeros(n, np.float32)
+            self.core2 = np.zeros(n, np.float32)
+            self.support2 = np.zeros(n, np.float32)
 
 
 @njit(cache=True)
@@ -282,7 +296,7 @@ def build_band_index(grid: PossibilityGrid, line_map: LineMap, config: GridConfi
 def _sensor_model(off, cell, dist, side, phi, start, unit, length, bbox, rho_extra, theta_extra,
                   x0, y0, cs, cols, rho_o, theta_o, tr, k_th, s_th, ends_b, margin,
                   s_h, s_c, s_k, s_s, s_low, touched, r0, r1, c0, c1,
-                  off_x, off_y, spread):  # noqa: ANN001, ANN202
+                  off_x, off_y, spread, two, s_h2, s_c2, s_k2, s_s2):  # noqa: ANN001, ANN202
     """Fill the scratch arrays with the union over map segments; returns the touched count."""
     n = 0
     half = 0.5 * cs
@@ -340,6 +354,13 @@ def _sensor_model(off, cell, dist, side, phi, start, unit, length, bbox, rho_ext
                 touched[n] = q
                 n += 1
                 s_h[q], s_c[q], s_k[q], s_s[q] = mu, th, kj, sj
+            elif two:
+                a = insert2(s_h[q], s_c[q], s_k[q], s_s[q], s_h2[q], s_c2[q], s_k2[q], s_s2[q],
+                            mu, th, kj, sj, 0.0)
+                s_h[q], s_c[q], s_k[q], s_s[q] = a[0], a[1], a[2], a[3]
+                s_h2[q], s_c2[q], s_k2[q], s_s2[q] = a[4], a[5], a[6], a[7]
+                if a[8] > s_low[q]:
+                    s_low[q] = a[8]
             else:
                 h, c, k, s, dropped = trap_union(s_h[q], s_c[q], s_k[q], s_s[q], mu, th, kj, sj)
                 s_h[q], s_c[q], s_k[q], s_s[q] = h, c, k, s
@@ -377,6 +398,11 @@ class Observer:
         self._k = np.zeros(ncell, np.float32)
         self._s = np.zeros(ncell, np.float32)
         self._low = np.zeros(ncell, np.float32)
+        self._two = config.belief != "paper"
+        self._h2 = np.zeros(ncell, np.float32)
+        self._c2 = np.zeros(ncell, np.float32)
+        self._k2 = np.zeros(ncell, np.float32)
+        self._s2 = np.zeros(ncell, np.float32)
         self._zero_offsets = np.zeros(ncell, np.float32)
         self._touched = np.zeros(ncell, np.int32)
 
@@ -420,11 +446,15 @@ class Observer:
                           float(cfg.extent_margin + cfg.extent_margin_rel * segs.lengths[i]),
                           self._h, self._c, self._k, self._s, self._low, self._touched,
                           r0, r1, c0, c1, off_x.reshape(-1), off_y.reshape(-1),
-                          float(cfg.cell_spread))
+                          float(cfg.cell_spread), self._two, self._h2, self._c2, self._k2,
+                          self._s2)
         cells = self._touched[:n].copy()
         out = SensorModel(cells, self._h[cells].copy(), self._c[cells].copy(),
                           self._k[cells].copy(), self._s[cells].copy(),
-                          self._low[cells].copy(), observation_floor(float(segs.lengths[i]), cfg))
+                          self._low[cells].copy(), observation_floor(float(segs.lengths[i]), cfg),
+                          self._h2[cells].copy(), self._c2[cells].copy(), self._k2[cells].copy(),
+                          self._s2[cells].copy())
         self._h[cells] = 0.0
+        self._h2[cells] = 0.0
         self._low[cells] = 0.0
         return out

@@ -73,8 +73,10 @@ def test_predict_blur_grows_with_the_turn() -> None:
     cfg = GridConfig()
     g = PossibilityGrid.ignorance(BOX, cfg)
     _peak(g, 2.05, 2.05, 0.0)
-    turned = predict(g, np.array([0.0, 0.0, 0.6]), cfg)
-    straight = predict(g, np.array([0.0, 0.0, 0.0]), cfg)
+    cfg = dataclasses.replace(cfg, blur_per_rad=0.05)
+    turned, straight = g.copy(), g.copy()
+    predict(turned, np.array([0.0, 0.0, 0.6]), cfg)
+    predict(straight, np.array([0.0, 0.0, 0.0]), cfg)
     assert turned.blur_debt == pytest.approx(cfg.blur_min + cfg.blur_per_rad * 0.6)
     assert straight.blur_debt == pytest.approx(cfg.blur_min)
 
@@ -127,8 +129,9 @@ def test_update_never_wipes_the_grid_and_raises_the_bias() -> None:
     assert estimate(g, cfg).converged is False
 
 
-def test_update_converges_on_consistent_observations() -> None:
-    cfg = GridConfig()
+@pytest.mark.parametrize("belief", ["paper", "hypotheses"])
+def test_update_converges_on_consistent_observations(belief: str) -> None:
+    cfg = GridConfig(belief=belief)
     # the box with a short wall that breaks its symmetry
     m = LineMap(np.vstack([BOX.starts, [[3.0, 4.0]]]), np.vstack([BOX.ends, [[3.0, 3.0]]]),
                 np.array(["wall"] * 5))
@@ -148,6 +151,21 @@ def test_update_converges_on_consistent_observations() -> None:
     short.start[:] = [[-1.5, 2.0]]
     short.end[:] = [[-1.5, 3.0]]
     update(g, ob.model(short, 0), cfg)
+    # ... but (4.5, 3.05) facing -x also sees all four: the short wall 1.5 m ahead, y = 4
+    # 0.95 m right, y = 0 3.05 m left and the wall x = 6 behind-left. The paper's one
+    # heading set per cell drops that pose; two hypotheses per cell keep it
+    twin = g.possibility(4.5, 3.05, math.pi)
+    if belief == "hypotheses":
+        assert twin == pytest.approx(1.0) and estimate(g, cfg).converged is False
+        # the wall x = 6 seen 1.5 m ahead over y = -1..0 in the robot frame: only the true
+        # pose sees it (from the twin that is the short wall x = 3, 0.8 m short of it)
+        ahead = _segment(1.5, 0.0, 1.0)
+        ahead.start[:] = [[1.5, -0.9]]
+        ahead.end[:] = [[1.5, 0.9]]
+        update(g, ob.model(ahead, 0), cfg)
+        assert g.possibility(4.5, 3.05, math.pi) < 0.5
+    else:
+        assert twin < 0.5
     est = estimate(g, cfg)
     pose, bx, by = est.pose, est.box_x, est.box_y
     assert est.converged, est.reliability
