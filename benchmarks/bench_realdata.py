@@ -1,4 +1,4 @@
-"""Real robots' logs, localized and reported: the Intel lab (CARMEN) and the Olin ROS 2 bag.
+"""Real robots' logs, localized and reported: every CARMEN log and the Olin ROS 2 bag.
 
 Runs both experiments end to end through the CLI (the same commands docs/real-data.md
 tells a user to type), scores them, prints a table and writes docs/real-data.md with its
@@ -13,10 +13,15 @@ figures under docs/real-data/.
   point is projected through the estimate (and the laser mount) into the map and its
   distance to the nearest map segment is measured.
 
+* Every CARMEN log in ``carmen/`` (``CARMEN_LOGS``): import, map from the reference poses,
+  global localization started at scans 0, 100, 200 and 300 (where 100 scans remain), the
+  defaults only, scored against the issue's targets (``carmen_start``, ``carmen_meets``).
+
 The data is read from ``$FUZZYSEG_DATASETS`` (default ``../shared/datasets`` next to the
 project) and never copied. Without it the benchmark says so and exits 0.
 
-    python -m benchmarks.bench_realdata [--out docs/real-data.md] [--work DIR] [--only intel|olin]
+    python -m benchmarks.bench_realdata [--out docs/real-data.md] [--work DIR]
+        [--only intel|olin|carmen] [--logs intel,seattle,...]
 """
 
 from __future__ import annotations
@@ -43,7 +48,7 @@ INTEL_LOG = "carmen/intel-corrected.log.gz"
 OLIN_MCAP = "ros2/olin-mac-first-floor"
 OLIN_DB3 = "ros2/olin-mac-first-floor-db3"
 OLIN_MAP = "maps/mac_1st_floor_final.yaml"
-INTEL_CONFIG = CONFIGS / "intel.toml"
+OLIN_CONFIG = CONFIGS / "olin.toml"
 
 
 def datasets_dir() -> Path | None:
@@ -113,7 +118,7 @@ def run_intel(data: Path, work: Path, figures: Path) -> dict:
     src = data / INTEL_LOG
     mcap, line_map = work / "intel.mcap", work / "intel.map.json"
     res = work / "intel.localized.mcap"
-    cfg = _config_args(INTEL_CONFIG)
+    cfg: list[str] = []
     commands = [
         ["import", "carmen", str(src), "--out", str(mcap)],
         ["map", str(mcap), "--poses", "ground_truth", "--sensors", "laser", *cfg,
@@ -150,7 +155,7 @@ def run_intel(data: Path, work: Path, figures: Path) -> dict:
             "path_m": float(np.hypot(*np.diff(ref[:, :2], axis=0).T).sum()),
             "map_segments": len(m), "map_length_m": float(m.lengths.sum()),
             "map_build_s": t_map, "metrics": metrics, "extra": extra,
-            "starts": run_intel_starts(log, m), **_timing(run.run_info)}
+            **_timing(run.run_info)}
 
 
 def _olin_points(log, run, first: int) -> tuple[np.ndarray, np.ndarray, list[float]]:
@@ -290,6 +295,31 @@ def carmen_prepare(data: Path, name: str, config) -> tuple:  # noqa: ANN001
     return log, line_map, facts
 
 
+# logs only imported and mapped: localizing them end to end costs too much CPU here (the
+# speed issue); their global phase is measured on the first scans instead
+MAP_ONLY = ("infinite-corridor",)
+COST_SCANS = 30  # scans of such a log localized to measure the global phase's cost
+
+
+def _global_cost(log: Log, line_map: LineMap, config) -> str:  # noqa: ANN001
+    """One line: the CPU per cycle and the peak memory of the first ``COST_SCANS`` scans."""
+    import dataclasses
+    import resource
+
+    from fuzzyseg_cli.grid.belief import PossibilityGrid
+    from fuzzyseg_cli.localize import localize
+
+    sc = log.scans
+    part = dataclasses.replace(log, scans=dataclasses.replace(
+        sc, stamps_ns=sc.stamps_ns[:COST_SCANS], ranges=sc.ranges[:COST_SCANS]))
+    run = localize(part, line_map, config, ("laser",))
+    rows, cols = PossibilityGrid.ignorance(line_map, config.grid).shape
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
+    return (f"global localization not run to the end: {rows} × {cols} cells, "
+            f"{float(run.run_info['cpu_s']) / COST_SCANS:.1f} s CPU per cycle over its first "
+            f"{COST_SCANS} scans (at most {peak:.1f} GB resident in this process)")
+
+
 def carmen_start(log: Log, line_map: LineMap, config, k: int) -> dict:  # noqa: ANN001
     """Global localization from scan ``k`` on (laser only), scored from its first converged
     cycle against the reference: the figures of the issue's targets."""
@@ -343,55 +373,78 @@ def carmen_meets(row: dict) -> list[str]:
 
 # --- the table and the document ---------------------------------------------------------
 
-TARGETS = {"intel_pos_mean_m": 0.15, "intel_pos_max_m": 0.6, "intel_heading_mean_deg": 3.0,
-           "olin_convergence_s": 20.0, "olin_median_m": 0.10}
+TARGETS = {"intel_pos_mean_m": 0.08, "intel_pos_max_m": 0.6, "intel_heading_mean_deg": 2.0,
+           "olin_convergence_s": 5.0, "olin_median_m": 0.10, "olin_within_10cm": 0.85}
 
 
 def _f(v: float | None, fmt: str = ".3f") -> str:
     return "—" if v is None or (isinstance(v, float) and not np.isfinite(v)) else format(v, fmt)
 
 
-INTEL_STARTS = (100, 300, 500, 700)  # scans skipped before a later global localization
-
-
-def run_intel_starts(log: Log, line_map: LineMap) -> list[dict]:
-    """Global localization started later in the Intel log (the first ``k`` scans dropped),
-    same map and parameters: how much the full run's figures owe to where it starts."""
-    import dataclasses
-
+def run_carmen_all(data: Path, names: tuple[str, ...] = CARMEN_LOGS) -> list[dict]:
+    """Every CARMEN log from every start (``STARTS`` with ``MIN_REMAINING`` scans left), the
+    defaults only: one row per (log, start), or one row saying why a log is refused."""
     from fuzzyseg_cli.io.configfile import load_config
-    from fuzzyseg_cli.localize import localize
-    from fuzzyseg_cli.report.metrics import run_errors
 
-    config = load_config(str(INTEL_CONFIG) if INTEL_CONFIG.is_file() else None)
+    config = load_config(None)
     rows = []
-    for k in INTEL_STARTS:
-        sc = log.scans
-        part = dataclasses.replace(log, scans=dataclasses.replace(
-            sc, stamps_ns=sc.stamps_ns[k:], ranges=sc.ranges[k:]))
-        run = localize(part, line_map, config, ("laser",))
-        err = run_errors(run)
-        f = err["first_converged"]
-        row = {"start": k, "cycles": len(run.estimates), "converged": f is not None}
-        if f is not None:
-            pe, he = err["position_error_m"][f:], err["heading_error_deg"][f:]
-            row.update(after_s=(run.estimates.stamps_ns[f] - sc.stamps_ns[k]) * 1e-9,
-                       pos_mean=float(pe.mean()), pos_max=float(pe.max()),
-                       heading_mean=float(he.mean()), over=float(np.mean(pe > 0.6)),
-                       flips=int(np.sum(he > 15.0)))
-        rows.append(row)
+    for name in names:
+        if not (data / "carmen" / f"{name}-corrected.log.gz").is_file():
+            continue
+        log, line_map, facts = carmen_prepare(data, name, config)
+        print(f"{name}: {facts}", file=sys.stderr, flush=True)
+        if name in MAP_ONLY:
+            rows.append({"log": name, "facts": facts,
+                         "refused": _global_cost(log, line_map, config)})
+            continue
+        if facts["odometry"] != "measured":
+            rows.append({"log": name, "facts": facts, "refused": f"raw odometry "
+                         f"{facts['odometry']}: `fuzzyseg localize` refuses it"})
+            continue
+        for k in STARTS:
+            if len(log.scans) - k < MIN_REMAINING:
+                continue
+            row = carmen_start(log, line_map, config, k)
+            row.update(log=name, facts=facts, misses=carmen_meets(row))
+            print(f"  {row}", file=sys.stderr, flush=True)
+            rows.append(row)
     return rows
 
 
-def _starts_table(rows: list[dict]) -> str:
-    head = ("| first scan | converged after [s] | position mean [m] | position max [m] | "
-            "cycles > 0.6 m | heading mean [°] | cycles with heading error > 15° |\n"
-            "|---|---|---|---|---|---|---|\n")
-    body = "".join(
-        f"| {r['start']} | {_f(r.get('after_s'), '.1f')} | {_f(r.get('pos_mean'))} | "
-        f"{_f(r.get('pos_max'), '.2f')} | {_f(r.get('over'), '.1%')} | "
-        f"{_f(r.get('heading_mean'), '.2f')} | {r.get('flips', '—')} |\n" for r in rows)
-    return head + body
+def _carmen_table(rows: list[dict]) -> str:
+    head = ("| log | first scan | scans to converge | position mean [m] | position max [m] | "
+            "heading mean [°] | heading max [°] | box holds reference | converged > 0.5 m off "
+            "[cycles] | median converged box [m²] | CPU [s] | targets missed |\n"
+            + "|---" * 12 + "|\n")
+    body = []
+    for r in rows:
+        if "refused" in r:
+            body.append(f"| {r['log']} | — | refused: {r['refused']} |" + " |" * 9)
+            continue
+        if not r["converged"]:
+            body.append(f"| {r['log']} | {r['start']} | never | — | — | — | — | — | — | — | "
+                        f"{r['cpu_s']:.1f} | never converged |")
+            continue
+        body.append(
+            f"| {r['log']} | {r['start']} | {r['scans_to_converge']} | {r['pos_mean']:.3f} | "
+            f"{r['pos_max']:.2f} | {r['heading_mean']:.2f} | {r['heading_max']:.1f} | "
+            f"{r['contained']:.1%} | {r['converged_off']} | {r['box_median_m2']:.2f} | "
+            f"{r['cpu_s']:.1f} | {len(r['misses'])} |")
+    return head + "\n".join(body) + "\n"
+
+
+def _carmen_facts(rows: list[dict]) -> str:
+    seen, lines = set(), ["| log | scans | beams | reference path [m] | median step [m] | "
+                          "map segments | map box [m] | time base |", "|---" * 8 + "|"]
+    for r in rows:
+        if r["log"] in seen:
+            continue
+        seen.add(r["log"])
+        f = r["facts"]
+        lines.append(f"| {r['log']} | {f['scans']} | {f['beams']} | {f['path_m']:.0f} | "
+                     f"{f['median_step_m']:.2f} | {f['map_segments']} | "
+                     f"{f['map_box_m'][0]:.0f} × {f['map_box_m'][1]:.0f} | {f['time_base']} |")
+    return "\n".join(lines) + "\n"
 
 
 def _intel_rows(r: dict) -> list[tuple[str, str, str]]:
@@ -453,9 +506,15 @@ def table(rows: list[tuple[str, str, str]]) -> str:
     return "\n".join(lines)
 
 
-def shortfalls(intel: dict | None, olin: dict | None) -> list[str]:
+def shortfalls(intel: dict | None, olin: dict | None, carmen: list[dict] | None = None
+               ) -> list[str]:
     """Every target missed, with by how much."""
     out = []
+    for r in carmen or []:
+        if "refused" in r:
+            out.append(f"{r['log']}: not localized ({r['refused']}).")
+        elif r["misses"]:
+            out.append(f"{r['log']} from scan {r['start']}: " + "; ".join(r["misses"]) + ".")
     if intel:
         m = intel["metrics"]
         pe, he = m.get("position_error_m") or {}, m.get("heading_error_deg") or {}
@@ -472,13 +531,18 @@ def shortfalls(intel: dict | None, olin: dict | None) -> list[str]:
             t = f["convergence_time_s"]
             if t is None:
                 out.append(f"Olin [{form}]: never converged.")
-            elif t > TARGETS["olin_convergence_s"]:
+                continue
+            if t > TARGETS["olin_convergence_s"]:
                 out.append(f"Olin [{form}]: converged at {t:.1f} s, target "
                            f"{TARGETS['olin_convergence_s']:.0f} s.")
             med = f["distances"]["median_m"]
             if np.isfinite(med) and med > TARGETS["olin_median_m"]:
                 out.append(f"Olin [{form}]: median wall distance {med:.3f} m, target "
                            f"{TARGETS['olin_median_m']} m.")
+            near = f["distances"]["within_10cm"]
+            if np.isfinite(near) and near < TARGETS["olin_within_10cm"]:
+                out.append(f"Olin [{form}]: {near:.1%} of scan points within 10 cm of a wall, "
+                           f"target {TARGETS['olin_within_10cm']:.0%}.")
     return out
 
 
@@ -488,7 +552,7 @@ def _config_text(path: Path) -> str:
     return f"`{path.relative_to(ROOT)}`:\n\n```toml\n{path.read_text().strip()}\n```"
 
 
-def render_doc(intel: dict | None, olin: dict | None) -> str:
+def render_doc(intel: dict | None, olin: dict | None, carmen: list[dict] | None = None) -> str:
     """docs/real-data.md from the measured results."""
     parts = ["# Real robots' logs\n",
              "Written by `python -m benchmarks.bench_realdata` from the runs it made; every "
@@ -515,7 +579,7 @@ def render_doc(intel: dict | None, olin: dict | None) -> str:
             "optimistic against a map made on another day.\n",
             f"Map: {intel['map_segments']} fuzzy segments, {intel['map_length_m']:.0f} m of "
             f"wall, built in {intel['map_build_s']:.1f} s (import included). Parameters: "
-            f"{_config_text(INTEL_CONFIG)}\n",
+            "the defaults (`fuzzyseg params`).\n",
             "Reproduce (`logs/` is any work folder):\n",
             "```sh\nD=../shared/datasets\n" + "\n".join(intel["commands"]) + "\n```\n",
             table(_intel_rows(intel)) + "\n",
@@ -524,26 +588,32 @@ def render_doc(intel: dict | None, olin: dict | None) -> str:
             "including those where the localizer itself reports it is not converged; the "
             "rows 'only cycles flagged converged' leave those out. "
             "Consecutive scans are 0.5–1 m or up to 60° apart (median 0.67 m, 22°), so each "
-            "cycle is one large odometry step; the raw odometry's heading error per step "
-            "is 2.6° median, 5.7° at the 90th percentile and 10.5° at the 99th, nearly "
-            "independent of how far the robot moved or turned — hence the per-step heading "
-            "blur of the parameters above.\n",
-            "**Started later in the log.** The targets are met by the run above, which "
-            "starts where the log starts. The same map and parameters, with global "
-            "localization started after dropping the first scans, give (errors from each "
-            "run's first converged cycle on):\n",
-            _starts_table(intel["starts"]) + "\n",
-            "These runs are not within the targets, so the full run's figures owe "
-            "something to where it starts. Started at scans 100, 500 and 700, the largest "
-            "errors are at scans 762–776, in the corridor at x ≈ −1.4 m: the belief holds "
-            "both directions along it, each cell keeps one heading set, a view of the two "
-            "side walls (alike either way) can keep the wrong one at the true position, "
-            "and the wall ahead then rules that position out. Started at 500 there are "
-            "also scans 534–541 near (−9, −17) m; started at 300, scans 834–839 near "
-            "(−3.6, −15.6) m.\n",
+            "cycle is one large odometry step; the defaults derive from the log what that "
+            "needs (the blur of each step from its own translation and rotation, the local "
+            "map of the current scan only, the map from groups of 10 beams: "
+            "`fuzzyseg_cli/config.py`, `fusion.sparse_step` and `grid.blur_per_rad`).\n",
             "![Intel map](real-data/intel-map.png)\n",
             "![Intel trajectory](real-data/intel/trajectory.png)\n",
             "![Intel errors](real-data/intel/errors.png)\n"]
+    if carmen:
+        parts += [
+            "## Every CARMEN log, every start (defaults only)\n",
+            "Each GMapping-corrected log in `$D/carmen`: imported, mapped from its reference "
+            "poses (laser), then localized globally on its raw odometry, laser only, started "
+            f"at scans {', '.join(map(str, STARTS))} where at least {MIN_REMAINING} scans "
+            "remain (the scans before the start are dropped), with the defaults; errors from "
+            "each run's first converged cycle on, against the reference "
+            "(`benchmarks.bench_realdata.carmen_start`, library calls in one process, the same "
+            "steps as `fuzzyseg import carmen`, `fuzzyseg map --poses ground_truth --sensors "
+            "laser`, `fuzzyseg localize --sensors laser`). 'Converged > 0.5 m off' counts "
+            "the cycles flagged converged while more than 0.5 m from the reference; the "
+            "median box is over the cycles flagged converged. Targets: converged within 100 "
+            "scans, position mean ≤ 0.08 m and max ≤ 0.6 m, heading mean ≤ 2° and max ≤ 15°, "
+            "box holds the reference ≥ 95 %, no cycle converged while > 0.5 m off, median "
+            "converged box ≤ 1 m²; the last column counts the targets missed (listed at the "
+            "end).\n",
+            _carmen_facts(carmen),
+            _carmen_table(carmen)]
     if olin:
         a = olin["forms"]["mcap"]
         parts += [
@@ -571,7 +641,7 @@ def render_doc(intel: dict | None, olin: dict | None) -> str:
             "![Olin scan points](real-data/olin-scan-points.png)\n",
             "![Olin trajectory](real-data/olin/trajectory.png)\n",
             "![Olin reliability](real-data/olin/errors.png)\n"]
-    short = shortfalls(intel, olin)
+    short = shortfalls(intel, olin, carmen)
     parts += ["## Targets missed\n",
               ("\n".join(f"* {s}" for s in short) if short else "None: every target is met.")
               + "\n"]
@@ -583,7 +653,9 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="bench_realdata", description=__doc__.split("\n")[0])
     p.add_argument("--out", default=str(ROOT / "docs" / "real-data.md"), help="Markdown file.")
     p.add_argument("--work", default=None, help="Folder for the logs and results [a temp dir].")
-    p.add_argument("--only", choices=("intel", "olin"), default=None)
+    p.add_argument("--only", choices=("intel", "olin", "carmen"), default=None)
+    p.add_argument("--logs", default=",".join(CARMEN_LOGS),
+                   help="CARMEN logs for the every-start table (comma-separated).")
     args = p.parse_args(argv)
     data = datasets_dir()
     if data is None:
@@ -604,14 +676,18 @@ def main(argv: list[str] | None = None) -> int:
         work.mkdir(parents=True, exist_ok=True)
         intel = run_intel(data, work, figures) if args.only in (None, "intel") else None
         olin = run_olin(data, work, figures) if args.only in (None, "olin") else None
+    carmen = (run_carmen_all(data, tuple(args.logs.split(",")))
+              if args.only in (None, "carmen") else None)
+    if carmen:
+        print(_carmen_facts(carmen) + "\n" + _carmen_table(carmen))
     if intel:
         print("Intel lab\n" + table(_intel_rows(intel)))
     if olin:
         print("Olin MAC first floor\n" + table(_olin_rows(olin)))
-    for s in shortfalls(intel, olin):
+    for s in shortfalls(intel, olin, carmen):
         print("MISSED: " + s)
     if args.only is None:
-        out.write_text(render_doc(intel, olin))
+        out.write_text(render_doc(intel, olin, carmen))
         print(f"wrote {out}")
     return 0
 

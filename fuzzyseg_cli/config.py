@@ -259,6 +259,11 @@ class GridConfig:
     #   outliers, the belief is what is wrong: observations are applied regardless until the
     #   share falls (a lost robot recovers; a wrong early peak does not shut out the evidence)
     lost_window: int = 30  # -, observations in that count
+    lost_share: float = 0.25  # -, a cycle is not converged while more than this share of the
+    #   last lost_window observations were gated out as outliers (1 = never): observations
+    #   that stop fitting mean the pose is wrong, however compact the blob (Intel from scan
+    #   100: 5 of 11 cycles converged while > 0.5 m or 15 deg off are no longer flagged, 6 of
+    #   713 good ones lose the flag)
     conflict_to_bias: float = 0.5  # -, share of the conflict (1 - max before normalising) added
     #   to every cell's bias (the paper: all of it; half keeps one bad sonar echo from flattening
     #   a converged belief, tuned on office/lab seeds 0-2)
@@ -267,9 +272,11 @@ class GridConfig:
     # --- predict (blur per applied motion)
     blur_min: float = 0.01  # m, minimum position blur per predict, owed until it adds up to a
     #   cell (never sharpen by motion alone)
-    blur_per_rad: float = 0.10  # m/rad, position blur per radian turned (AMCL's alpha4:
-    #   translation error from rotation): the CARMEN logs' per-step position error does not
-    #   shrink with the step's length (turns in place: 5 cm on Intel, 4 cm on Freiburg)
+    blur_per_rad: float = 0.0  # m/rad, position blur per radian turned (AMCL's alpha4,
+    #   translation error from rotation). Measured: 0.10 m/rad (the CARMEN logs' per-step
+    #   error of 4-5 cm on turns in place) made the simulated corridor's max 0.20 -> 0.33 m
+    #   (seed 0) and 0.39 -> 0.70 m (seed 3), Intel's 0.41 -> 0.86 m and Seattle's 31 -> 40 m;
+    #   0.05 was between. The heading widening per radian turned stays (heading_*_per_rad)
     blur_per_m: float = 0.05  # m/m, position blur per metre travelled (odometric length error
     #   is a few %; 0.10 let corridor plateaus grow 0.6 m per metre, errors up to 1.9 m)
     heading_blur_min_deg: float = 0.5  # deg, minimum heading widening per predict
@@ -284,6 +291,14 @@ class GridConfig:
     #   breaks the tie of a plateau, e.g. along a corridor
     track_angle_deg: float = 30.0  # deg, ... or turn farther than this from it: in a
     #   corridor the plateau holds both directions along it, and their mean can flip
+    refine: bool = True  # -, once converged, refine the pose by weighted least squares of the
+    #   observed segments against the map segments they match (grid/refine.py)
+    refine_prior: float = 0.05  # m, the refinement's prior on the grid's position (a corridor
+    #   says nothing along it: the shift there stays near zero)
+    refine_prior_deg: float = 2.0  # deg, its prior on the grid's heading
+    refine_max_shift: float = 0.3  # m, a refinement that would move the pose farther is not
+    #   applied (the match is then doubtful)
+    refine_max_turn_deg: float = 5.0  # deg, ... or turn it farther
     peak_threshold: float = 0.8  # -, cells above this height form the region of highest poss.
     box_threshold: float = 0.05  # -, cells (and headings) above this possibility span the box
     reliability_threshold: float = 0.5  # -, converged needs at least this reliability
@@ -296,6 +311,9 @@ class GridConfig:
     # --- loop
     cycle_rate: float = 10.0  # Hz, cycle rate when the log has no laser scans
     snapshot_period: float = 1.0  # s, at most one /belief snapshot per this period
+    snapshot_budget_mb: float = 256.0  # MB, the /belief snapshots of a run hold at most about
+    #   this much: on a large floor the period is stretched (the Infinite Corridor's 4.8 M
+    #   cells at 1 s over 1,941 scans would have kept 37 GB)
 
 
 @dataclass

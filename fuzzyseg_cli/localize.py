@@ -41,6 +41,7 @@ from .grid.belief import PossibilityGrid, active_window
 from .grid.estimate import Estimate, estimate
 from .grid.observe import Observer
 from .grid.predict import predict
+from .grid.refine import refine_pose
 from .grid.update import moved_enough, update
 from .linemap import LineMap
 from .records import (
@@ -198,7 +199,7 @@ class Localizer:
             self._insert_segments(r)
             if self._ref is not None:
                 predict(self.grid, pending, gcfg, self._window())
-            self._apply_observations(r.odom)
+            obs = self._apply_observations(r.odom)
             # once a fix has been reported, the previous estimate moved by the odometry
             # breaks the ties of a plateau (grid/estimate.py, "Tracking")
             prior = compose(self._estimate.pose, pending) if self._tracking else None
@@ -209,6 +210,13 @@ class Localizer:
             if self.updates < gcfg.min_updates:  # one view of a building is not a fix yet
                 est = Estimate(est.pose, est.reliability, False, est.box_x, est.box_y,
                                est.box_theta)
+            # observations that stopped fitting: not converged, whatever the blob looks like
+            if est.converged and sum(self._recent) > gcfg.lost_share * max(len(self._recent), 1):
+                est = Estimate(est.pose, est.reliability, False, est.box_x, est.box_y,
+                               est.box_theta)
+            if est.converged and gcfg.refine:  # sub-cell refinement (grid/refine.py)
+                est = Estimate(refine_pose(est.pose, obs, self.line_map, gcfg), est.reliability,
+                               True, est.box_x, est.box_y, est.box_theta)
             self._tracking = self._tracking or est.converged
             self._estimate = est
         return moved_estimate(self._estimate, pending)
@@ -227,9 +235,9 @@ class Localizer:
             parts.append(self.ring.extract(r.odometer))
         self.local_map.insert(FuzzySegments.concat(parts), r.odometer)
 
-    def _apply_observations(self, odom_pose: np.ndarray) -> None:
+    def _apply_observations(self, odom_pose: np.ndarray) -> FuzzySegments:
         """Every local-map segment with new evidence, seen from ``odom_pose``, applied to
-        the grid (the product update), strongest first."""
+        the grid (the product update), strongest first; returns them (``base_link``)."""
         gcfg = self.config.grid
         obs = self.local_map.observations(odom_pose)
         # short sonar segments are mostly echoes off corners and door edges
@@ -243,13 +251,18 @@ class Localizer:
                                 window, gate=sum(self._recent) < gcfg.lost_after)
             self.outliers += not applied
             self._recent.append(not applied)
+        return obs
 
     def run(self, log: Log, sensors: tuple[str, ...],
             progress: Callable[[int, int], None] | None = None) -> LocalizationRun:
         """Step through every cycle of ``log``; the run with its :class:`RunInfo`."""
         n, cycles = readings(log, self.laser is not None, self.ring is not None,
                              self.config.grid.cycle_rate)
-        recorder = RunRecorder(n, self.config.grid.snapshot_period, self.started)
+        # /belief snapshots at most every snapshot_period, and within snapshot_budget_mb
+        gcfg = self.config.grid
+        period = max(gcfg.snapshot_period, (log.end_ns - log.start_ns) * 1e-9
+                     * self.grid.height.nbytes / max(gcfg.snapshot_budget_mb * 1e6, 1.0))
+        recorder = RunRecorder(n, period, self.started)
         for i, r in enumerate(cycles):
             recorder.begin()
             recorder.record(r.stamp_ns, self.step(r), self.grid)
