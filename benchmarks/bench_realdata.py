@@ -316,7 +316,7 @@ def _global_cost(log: Log, line_map: LineMap, config) -> str:  # noqa: ANN001
     rows, cols = PossibilityGrid.ignorance(line_map, config.grid).shape
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
     return (f"global localization not run to the end: {rows} × {cols} cells, "
-            f"{float(run.run_info['cpu_s']) / COST_SCANS:.1f} s CPU per cycle over its first "
+            f"{run.run_info.cpu_s / COST_SCANS:.1f} s CPU per cycle over its first "
             f"{COST_SCANS} scans (at most {peak:.1f} GB resident in this process)")
 
 
@@ -336,7 +336,7 @@ def carmen_start(log: Log, line_map: LineMap, config, k: int) -> dict:  # noqa: 
     f = err["first_converged"]
     e = run.estimates
     row = {"start": k, "cycles": len(e), "converged": f is not None,
-           "cpu_s": float(run.run_info["cpu_s"])}
+           "cpu_s": float(run.run_info.cpu_s)}
     if f is None:
         return row
     pe, he = err["position_error_m"][f:], err["heading_error_deg"][f:]

@@ -156,8 +156,8 @@ def test_unsupported_log_is_one_line_error(tmp_path: Path, capsys: pytest.Captur
 @needs_intel
 def test_intel_localizes_within_the_issue_targets() -> None:
     """The Intel lab, library-level: map from the reference poses, then global localization
-    from raw odometry with the defaults, scored like `fuzzyseg report`. (The issue's
-    position max of 0.6 m is not met by the defaults from every start: docs/real-data.md.)"""
+    from raw odometry with the defaults, scored like `fuzzyseg report` (docs/real-data.md
+    has every start and every log)."""
     from fuzzyseg_cli.fusion import build_global_map
     from fuzzyseg_cli.io.carmen import read_carmen
     from fuzzyseg_cli.io.configfile import load_config
@@ -169,6 +169,7 @@ def test_intel_localizes_within_the_issue_targets() -> None:
     line_map = build_global_map(log, log.ground_truth, config, ("laser",))
     r = run_metrics(localize(log, line_map, config, ("laser",)))
     assert r["converged"]
-    assert r["position_error_m"]["mean"] <= 0.15
+    assert r["position_error_m"]["mean"] <= 0.08
+    assert r["position_error_m"]["max"] <= 0.6
     assert r["box_containment"] >= 0.95
-    assert r["heading_error_deg"]["mean"] <= 3.0
+    assert r["heading_error_deg"]["mean"] <= 2.0
