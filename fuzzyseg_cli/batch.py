@@ -78,6 +78,7 @@ class RunSpec:
     sensors: tuple[str, ...] = ("laser", "sonar")
     topics: tuple[tuple[str, str], ...] = ()
     line_map: LineMap | None = None
+    inputs: bool = True  # copy the log's /scan, /sonar, /odom, /tf, /tf_static into results
 
     def digest(self) -> str:
         """SHA-256 (hex) of everything here that changes a result."""
@@ -322,7 +323,15 @@ def run_job(job: Job, cancelled: Callable[[], bool] = _never) -> Outcome:
             raise Interrupted
         run.run_info.source = job.log
         run.run_info.extra.update(provenance)
-        write_results(job.output, run)
+        base = topics.get("base_frame", "base_link")
+        run.run_info.extra["base_frame"] = base
+        copy = {topics.get("scan_topic", "/scan"): "/scan",
+                topics.get("sonar_topic", "/sonar"): "/sonar",
+                topics.get("odom_topic", "/odom"): "/odom", "/tf": "/tf",
+                "/tf_static": "/tf_static"}
+        write_results(job.output, run, odom=log.odom,
+                      inputs=job.log if job.spec.inputs else None, input_topics=copy,
+                      base_frame=base)
         out.status = DONE
         out.cycles = len(run.estimates)
         out.converged_at_s = _converged_at(run)

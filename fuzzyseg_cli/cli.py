@@ -29,33 +29,69 @@ LOGS = Path("logs")
 # --- helpers shared by the commands -----------------------------------------------------
 
 class Progress:
-    """A one-line progress bar on stderr; silent when stderr is not a terminal or --quiet."""
+    """Progress on stderr: a one-line bar with an ETA on a terminal, a line every
+    ``period`` s otherwise (from the first cycle on); on a terminal the label is shown at
+    once, while the input is still being read. Silent with --quiet."""
 
-    def __init__(self, label: str, quiet: bool) -> None:
+    def __init__(self, label: str, quiet: bool, period: float = 5.0) -> None:
         self.label = label
-        self.enabled = not quiet and sys.stderr.isatty()
+        self.enabled = not quiet
+        self.tty = sys.stderr.isatty()
+        self.period = period
         self.start = time.monotonic()
         self.last = 0.0
+        self.first: tuple[float, int] | None = None  # (time, done) of the first call
+        if self.enabled and self.tty:
+            sys.stderr.write(f"{label}: reading input ...")
+            sys.stderr.flush()
 
     def __call__(self, done: int, total: int) -> None:
         if not self.enabled:
             return
         now = time.monotonic()
-        if now - self.last < 0.1 and done < total:
+        if self.first is None:
+            self.first = (now, done)
+        gap = 0.1 if self.tty else self.period
+        if now - self.last < gap and done < total:
             return
         self.last = now
         frac = done / total if total else 1.0
-        bar = "#" * int(30 * frac)
-        rate = done / max(now - self.start, 1e-9)
-        sys.stderr.write(f"\r{self.label} [{bar:<30}] {done}/{total} ({rate:.0f}/s)")
-        if done >= total:
-            sys.stderr.write("\n")
+        t0, d0 = self.first
+        rate = (done - d0) / (now - t0) if now > t0 and done > d0 else 0.0
+        eta = f"ETA {(total - done) / rate:.0f} s" if rate > 0 and done < total else ""
+        if self.tty:
+            bar = "#" * int(30 * frac)
+            sys.stderr.write(f"\r\033[K{self.label} [{bar:<30}] {done}/{total} {eta}")
+            if done >= total:
+                sys.stderr.write("\n")
+        else:
+            sys.stderr.write(f"{self.label}: {done}/{total} ({100 * frac:.0f} %) {eta}\n")
         sys.stderr.flush()
 
     def close(self) -> None:
-        if self.enabled and self.last:
+        if self.enabled and self.tty:
             sys.stderr.write("\r\033[K")
             sys.stderr.flush()
+
+
+def _sensors(sensors: str | None, log) -> tuple[str, ...]:  # noqa: ANN001
+    """--sensors, or by default the sensors the log has (laser and/or sonar)."""
+    if sensors:
+        return sensor_names(sensors, "--sensors")
+    have = tuple(name for name, data in (("laser", log.scans), ("sonar", log.sonar))
+                 if data is not None and len(data))
+    if not have:
+        raise FuzzysegError("the log has neither laser scans nor sonar readings")
+    return have
+
+
+SENSORS_HELP = "Sensors to use: laser, sonar or laser,sonar [the ones the log has]."
+
+
+def _check_sensors(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
+    if value:
+        sensor_names(value, "--sensors")  # a bad list fails before the log is read
+    return value
 
 
 def _say(quiet: bool, text: str) -> None:
@@ -80,7 +116,8 @@ def topics(f: Callable) -> Callable:
     f = click.option("--sonar-topic", default="/sonar", show_default=True,
                      help="sensor_msgs/Range topic (optional).")(f)
     f = click.option("--odom-topic", default="/odom", show_default=True,
-                     help="nav_msgs/Odometry topic; without it odometry comes from /tf.")(f)
+                     help="nav_msgs/Odometry topic; when the log has no such topic, odometry "
+                          "comes from /tf (odom -> --base-frame).")(f)
     f = click.option("--scan-topic", default="/scan", show_default=True,
                      help="sensor_msgs/LaserScan topic.")(f)
     return f
@@ -104,7 +141,7 @@ def cli() -> None:
     The first three commands a user types:
       fuzzyseg simulate                          # office world, 180 s -> logs/office-seed0.mcap
       fuzzyseg localize logs/office-seed0.mcap   # -> logs/office-seed0.localized.mcap
-      fuzzyseg report                            # every logs/*.localized.mcap -> logs/report/
+      fuzzyseg report                            # every logs/**/*.localized.mcap -> logs/report/
     """
 
 
@@ -155,7 +192,7 @@ def simulate(world: str, duration: float | None, seed: int | None, route: str | 
     progress.close()
     write_log(target, log)
     dt = time.perf_counter() - t0
-    _say(quiet, f"wrote {target} ({sim.duration:.0f} s simulated in {dt:.1f} s, "
+    _say(quiet, f"wrote {target} ({sim.duration:.0f} s simulated in {dt:.1f} s wall time, "
                 f"{sim.duration / dt:.0f}x real time)")
 
 
@@ -163,11 +200,11 @@ def simulate(world: str, duration: float | None, seed: int | None, route: str | 
 @click.argument("log_path", metavar="LOG")
 @click.option("--out", "-o", type=str, default=None,
               help="Output MCAP [logs/<stem>.segments.mcap].")
-@click.option("--sensors", default="laser,sonar", show_default=True, help="Sensors to use.")
+@click.option("--sensors", default=None, help=SENSORS_HELP, callback=_check_sensors)
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 @topics
 @common
-def segments(log_path: str, out: str | None, sensors: str, as_json: bool, scan_topic: str,
+def segments(log_path: str, out: str | None, sensors: str | None, as_json: bool, scan_topic: str,
              odom_topic: str, sonar_topic: str, base_frame: str,
              config_path: str | None, sets: tuple[str, ...], quiet: bool) -> None:
     """Extract fuzzy segments from laser scans and sonar readings.
@@ -181,13 +218,13 @@ def segments(log_path: str, out: str | None, sensors: str, as_json: bool, scan_t
       fuzzyseg segments logs/office-seed0.mcap --sensors laser --out /tmp/seg.mcap
     """
     cfg = load_config(config_path, sets)
-    use = sensor_names(sensors, "--sensors")
     import numpy as np
 
     from .io.segfile import write_segments
     from .segments import segments_from_log
 
     log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame)
+    use = _sensors(sensors, log)
     target = Path(out) if out else LOGS / f"{file_stem(log_path)}.segments.mcap"
     progress = Progress("segments", quiet or as_json)
     t0 = time.process_time()
@@ -224,12 +261,12 @@ def segments(log_path: str, out: str | None, sensors: str, as_json: bool, scan_t
               help="Where to place segments: ground_truth, odometry or estimate:RES.mcap.")
 @click.option("--from-grid", "from_grid", type=str, default=None, metavar="MAP.yaml",
               help="Instead of a log: convert a ROS map_server map (YAML + PGM/PNG) to lines.")
-@click.option("--sensors", default="laser,sonar", show_default=True, help="Sensors to use.")
+@click.option("--sensors", default=None, help=SENSORS_HELP, callback=_check_sensors)
 @click.option("--out", "-o", type=str, default=None, help="Output line map [logs/<stem>.map.json].")
 @click.option("--plot", type=str, default=None, metavar="MAP.png", help="Also draw the map.")
 @topics
 @common
-def map_cmd(log_path: str | None, poses: str, from_grid: str | None, sensors: str,
+def map_cmd(log_path: str | None, poses: str, from_grid: str | None, sensors: str | None,
             out: str | None, plot: str | None, scan_topic: str, odom_topic: str,
             sonar_topic: str, base_frame: str, config_path: str | None, sets: tuple[str, ...],
             quiet: bool) -> None:
@@ -277,8 +314,7 @@ def map_cmd(log_path: str | None, poses: str, from_grid: str | None, sensors: st
             raise FuzzysegError(f"--poses {poses!r}: use ground_truth, odometry or "
                                 "estimate:RES.mcap")
         progress = Progress("map", quiet)
-        line_map = build_global_map(log, track, cfg, sensor_names(sensors, "--sensors"),
-                                    progress=progress)
+        line_map = build_global_map(log, track, cfg, _sensors(sensors, log), progress=progress)
         progress.close()
         target = Path(out) if out else LOGS / f"{file_stem(log_path)}.map.json"
     save_line_map(line_map, target)
@@ -338,22 +374,33 @@ def _end_batch(result, noun: str = "log") -> None:  # noqa: ANN001
 @click.argument("log_paths", nargs=-1, required=True, metavar="LOG [LOG ...]")
 @click.option("--map", "map_path", type=str, default=None,
               help="Line map JSON or ROS map YAML [the log's map.json attachment].")
-@click.option("--sensors", default="laser,sonar", show_default=True, help="Sensors to use.")
+@click.option("--sensors", default=None, help=SENSORS_HELP, callback=_check_sensors)
+@click.option("--initial-pose", type=str, default=None,
+              metavar="X,Y,THETA[,SIGMA_XY,SIGMA_THETA]",
+              help="Start from a known pose in map [m, m, rad] (σ default 0.5 m, 0.26 rad, "
+                   "as AMCL's) instead of total ignorance.")
 @click.option("--out", "-o", type=str, default=None,
               help="Output MCAP of a single log [logs/<stem>.localized.mcap].")
 @click.option("--out-dir", type=str, default=None, metavar="DIR",
               help="With several logs: DIR/<stem>.localized.mcap each [logs].")
 @click.option("--json", "as_json", is_flag=True, help="Print the run summary as JSON.")
+@click.option("--no-inputs", is_flag=True,
+              help="Leave the log's /scan, /sonar, /odom, /tf, /tf_static out of the results.")
 @batch_options
 @topics
 @common
-def localize(log_paths: tuple[str, ...], map_path: str | None, sensors: str, out: str | None,
-             out_dir: str | None, as_json: bool, n_jobs: int | None, scheduler: str | None,
-             force: bool, scan_topic: str, odom_topic: str, sonar_topic: str, base_frame: str,
+def localize(log_paths: tuple[str, ...], map_path: str | None, sensors: str | None,
+             initial_pose: str | None, out: str | None, out_dir: str | None, as_json: bool,
+             no_inputs: bool, n_jobs: int | None, scheduler: str | None, force: bool,
+             scan_topic: str, odom_topic: str, sonar_topic: str, base_frame: str,
              config_path: str | None, sets: tuple[str, ...], quiet: bool) -> None:
-    """Global localization on the 2½-D fuzzy possibility grid, from total ignorance.
+    """Global localization on the 2½-D fuzzy possibility grid, from total ignorance
+    (or from --initial-pose).
 
-    Writes /estimate, /localization, /belief (≤ 1 Hz) and a copy of /ground_truth.
+    Writes /estimate, /localization (+ /localization/markers, the uncertainty box),
+    /tf (map -> odom each cycle), /map, /map/segments, /belief (≤ 1 Hz), a copy of
+    /ground_truth and, unless --no-inputs, of the log's /scan, /sonar, /odom, /tf and
+    /tf_static: open the file in Foxglove to see the whole run.
     Several logs (or --out-dir, --jobs, --scheduler) run as a batch: a failed log does not
     stop the others, results already made from the same input, parameters and version are
     skipped, and the command ends with a summary (docs/scale.md).
@@ -363,25 +410,41 @@ def localize(log_paths: tuple[str, ...], map_path: str | None, sensors: str, out
       fuzzyseg localize logs/office-seed0.mcap
       fuzzyseg localize logs/office-seed0.mcap --sensors laser --out logs/laser-only.localized.mcap
       fuzzyseg localize bag_folder/ --map floor.yaml --set grid.cell_size=0.05
+      fuzzyseg localize logs/office-seed0.mcap --initial-pose 7.5,6.9,-1.15 --no-inputs
       fuzzyseg localize fleet/*.mcap --out-dir results --jobs 2
       fuzzyseg localize /shared/day/*.mcap --out-dir /shared/out --scheduler tcp://head:8786
     """
     cfg = load_config(config_path, sets)
-    use = sensor_names(sensors, "--sensors")
     if len(log_paths) > 1 or out_dir or n_jobs is not None or scheduler:
         if out:
             raise FuzzysegError("--out names one result; with several logs give --out-dir DIR")
+        if initial_pose:
+            raise FuzzysegError("--initial-pose is the start of one log; give one LOG")
         from .batch import localize_jobs, make_spec
+        use = sensor_names(sensors, "--sensors") if sensors else ("laser", "sonar")
         spec = make_spec(cfg, use, map_path, scan_topic=scan_topic, odom_topic=odom_topic,
                          sonar_topic=sonar_topic, base_frame=base_frame)
+        spec = dataclasses.replace(spec, inputs=not no_inputs)
         jobs = localize_jobs(log_paths, out_dir or LOGS, spec, force)
         _end_batch(_run_batch(jobs, n_jobs, scheduler, quiet, as_json))
         return
     log_path = log_paths[0]
+    start = None
+    if initial_pose is not None:
+        try:
+            start = [float(v) for v in initial_pose.split(",")]
+        except ValueError:
+            start = []
+        if len(start) not in (3, 5):
+            raise FuzzysegError(f"--initial-pose {initial_pose!r}: expected "
+                                "X,Y,THETA[,SIGMA_XY,SIGMA_THETA] (numbers)")
+        start = tuple(start + [0.5, 0.26][len(start) - 3:])
     from .io.results import write_results
     from .localize import localize as run_localization
 
+    progress = Progress("localize", quiet or as_json)
     log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame)
+    use = _sensors(sensors, log)
     if map_path:
         from .mapping import load_map
         line_map = load_map(map_path)
@@ -390,18 +453,24 @@ def localize(log_paths: tuple[str, ...], map_path: str | None, sensors: str, out
     else:
         raise FuzzysegError(f"{log_path}: the log carries no map.json; give --map MAP")
     target = Path(out) if out else LOGS / f"{file_stem(log_path)}.localized.mcap"
-    progress = Progress("localize", quiet or as_json)
-    run = run_localization(log, line_map, cfg, use, progress=progress)
+    run = run_localization(log, line_map, cfg, use, progress=progress, initial_pose=start)
     progress.close()
     run.run_info.source = str(log_path)
-    write_results(target, run)
+    if "fuzzyseg.sim" not in log.metadata:  # a real log: the simulator's settings mean nothing
+        run.run_info.config = {k: v for k, v in run.run_info.config.items()
+                               if not k.startswith("sim.")}
+    run.run_info.extra["base_frame"] = base_frame
+    copy = {scan_topic: "/scan", sonar_topic: "/sonar", odom_topic: "/odom", "/tf": "/tf",
+            "/tf_static": "/tf_static"}
+    write_results(target, run, odom=log.odom, inputs=None if no_inputs else log_path,
+                  input_topics=copy, base_frame=base_frame)
     est = run.estimates
     conv = est.converged.nonzero()[0]
     t_conv = (est.stamps_ns[conv[0]] - log.start_ns) / 1e9 if len(conv) else None
     duration = (log.end_ns - log.start_ns) / 1e9
     cpu = run.run_info.cpu_s
     summary = {"output": str(target), "cycles": len(est), "converged": bool(len(conv)),
-               "convergence_time_s": t_conv, "cpu_s": cpu,
+               "convergence_time_s": t_conv, "cpu_s": cpu, "wall_s": run.run_info.wall_s,
                "ms_per_cycle": 1000 * cpu / max(len(est), 1),
                "realtime_factor": duration / cpu if cpu > 0 else None}
     if as_json:
@@ -409,8 +478,9 @@ def localize(log_paths: tuple[str, ...], map_path: str | None, sensors: str, out
         return
     conv_text = f"converged at {t_conv:.1f} s" if t_conv is not None else "never converged"
     _say(quiet, f"wrote {target}: {len(est)} cycles, {conv_text}, "
-                f"{summary['ms_per_cycle']:.1f} ms/cycle, "
-                f"{summary['realtime_factor'] or 0:.0f}x real time")
+                f"{summary['ms_per_cycle']:.1f} ms CPU per cycle, "
+                f"{summary['realtime_factor'] or 0:.0f}x real time on CPU time "
+                f"({cpu:.1f} s CPU, {run.run_info.wall_s or 0:.1f} s wall)")
 
 
 @cli.command()
@@ -466,7 +536,7 @@ def report(results: tuple[str, ...], out: str | None, compare: tuple[str, ...], 
            quiet: bool) -> None:
     """Trajectory and error figures, metrics.json and report.md from localization results.
 
-    Without arguments, reports on every logs/*.localized.mcap.
+    Without arguments, reports on every logs/**/*.localized.mcap (sub-folders too).
 
     \b
     Examples:
@@ -479,9 +549,9 @@ def report(results: tuple[str, ...], out: str | None, compare: tuple[str, ...], 
     from .report.metrics import read_tum
     from .report.report import make_many_report, make_report, report_files
 
-    paths = [Path(p) for p in results] or sorted(LOGS.glob("*.localized.mcap"))
+    paths = [Path(p) for p in results] or sorted(LOGS.glob("**/*.localized.mcap"))
     if not paths:
-        raise FuzzysegError("no results given and no logs/*.localized.mcap found; "
+        raise FuzzysegError("no results given and no logs/**/*.localized.mcap found; "
                             "run fuzzyseg localize first")
     external = {}
     for item in compare:
@@ -498,7 +568,9 @@ def report(results: tuple[str, ...], out: str | None, compare: tuple[str, ...], 
     if as_json:
         click.echo(json.dumps(metrics, indent=1))
         return
-    _say(quiet, f"wrote {target}/" + ", ".join(report_files(len(paths))))
+    fit = ", scan_fit.png" if len(paths) <= MAX_PANELS and any(
+        r["scan_fit"] for r in metrics["runs"]) else ""
+    _say(quiet, f"wrote {target}/" + ", ".join(report_files(len(paths))) + fit)
     for r in metrics["runs"]:
         if r["converged"] and r["position_error_m"]["mean"] is not None:
             pe, he = r["position_error_m"], r["heading_error_deg"]
@@ -510,6 +582,17 @@ def report(results: tuple[str, ...], out: str | None, compare: tuple[str, ...], 
                         "(no ground truth to score against)")
         else:
             _say(quiet, f"  {r['name']}: never converged")
+        if r["scan_fit"] is not None:
+            f = r["scan_fit"]
+            _say(quiet, f"    scan fit: median {f['median_m']:.3f} m, "
+                        f"{100 * f['within_10cm']:.1f} % within 10 cm ({f['scans']} scans)")
+    for r in metrics["compare"]:
+        pe = r["position_error_m"]
+        if pe["mean"] is None:
+            _say(quiet, f"  {r['name']} (compared): no pose inside the first run's window")
+            continue
+        _say(quiet, f"  {r['name']} (compared, same window): position mean {pe['mean']:.3f} "
+                    f"max {pe['max']:.3f} m, heading mean {r['heading_error_deg']['mean']:.1f}°")
 
 
 @cli.command()
@@ -541,7 +624,13 @@ def info(log_path: str, as_json: bool) -> None:
 
 @cli.group(name="import")
 def import_cmd() -> None:
-    """Convert other people's logs into a fuzzyseg MCAP log."""
+    """Convert other people's logs into a fuzzyseg MCAP log.
+
+    \b
+    Examples:
+      fuzzyseg import carmen intel-corrected.log.gz
+      fuzzyseg import carmen intel.log --map intel.json --out logs/intel.mcap
+    """
 
 
 @import_cmd.command(name="carmen")
@@ -584,11 +673,79 @@ def import_carmen(file: str, out: str | None, map_path: str | None, quiet: bool)
                     f"{repairs}")
 
 
+@cli.group()
+def export() -> None:
+    """Write fuzzyseg's results in other tools' formats (TUM for evo, map_server maps).
+
+    \b
+    Examples:
+      fuzzyseg export tum logs/office-seed0.localized.mcap --out office.tum
+      fuzzyseg export map logs/office-seed0.map.json --out floor.yaml
+    """
+
+
+@export.command(name="tum")
+@click.argument("file", metavar="FILE")
+@click.option("--topic", default="/estimate", show_default=True,
+              help="Pose topic (/estimate, /ground_truth, /odom, ...).")
+@click.option("--out", "-o", type=str, required=True, help="Output TUM file.")
+@click.option("--quiet", "-q", is_flag=True, help="Print nothing but errors.")
+def export_tum(file: str, topic: str, out: str, quiet: bool) -> None:
+    """A pose topic of any MCAP or ROS 2 bag as a TUM trajectory (evo_ape tum, evo_rpe tum).
+
+    \b
+    Examples:
+      fuzzyseg export tum logs/office-seed0.localized.mcap --out est.tum
+      fuzzyseg export tum logs/office-seed0.mcap --topic /ground_truth --out gt.tum
+    """
+    from .io.logs import read_track
+    from .report.metrics import write_tum
+
+    track = read_track(file, topic)
+    write_tum(out, track.stamps_ns, track.poses)
+    _say(quiet, f"wrote {out} ({len(track)} poses of {topic})")
+
+
+@export.command(name="map")
+@click.argument("map_path", metavar="MAP.json|MAP.yaml")
+@click.option("--out", "-o", type=str, required=True, metavar="FLOOR.yaml",
+              help="Output map_server YAML; the PGM is written beside it.")
+@click.option("--resolution", type=float, default=0.05, show_default=True,
+              help="Cell size [m].")
+@click.option("--quiet", "-q", is_flag=True, help="Print nothing but errors.")
+def export_map(map_path: str, out: str, resolution: float, quiet: bool) -> None:
+    """A line map (or a map_server map) as a map_server YAML + PGM, for ROS and fuzzyseg.
+
+    Every segment (any material) becomes occupied cells; the rest of the map's bounds
+    (plus 0.5 m) is free.
+
+    \b
+    Examples:
+      fuzzyseg export map logs/office-seed0.map.json --out floor.yaml
+      fuzzyseg export map fuzzyseg_cli/worlds/office.json --out office.yaml --resolution 0.1
+    """
+    from .io.rosmap import write_ros_map
+    from .mapping import load_map
+
+    if not resolution > 0:
+        raise FuzzysegError("--resolution must be positive")
+    occupied, origin = load_map(map_path).rasterise(resolution)
+    pgm = write_ros_map(out, occupied, origin, resolution)
+    _say(quiet, f"wrote {out} and {pgm} ({occupied.shape[1]} x {occupied.shape[0]} cells of "
+                f"{resolution:g} m)")
+
+
 @cli.command()
 @click.option("--config", "config_path", type=str, default=None, metavar="FILE.toml")
 @click.option("--set", "sets", multiple=True, metavar="SECTION.NAME=VALUE")
 def params(config_path: str | None, sets: tuple[str, ...]) -> None:
-    """Print every parameter in force, as TOML (a starting point for --config)."""
+    """Print every parameter in force, as TOML (a starting point for --config).
+
+    \b
+    Examples:
+      fuzzyseg params > my.toml
+      fuzzyseg params --set grid.cell_size=0.05 --config docs/configs/intel.toml
+    """
     cfg = load_config(config_path, sets)
     for section, values in cfg.to_dict().items():
         click.echo(f"[{section}]")

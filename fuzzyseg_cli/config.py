@@ -16,6 +16,7 @@ Angles are given in degrees where the field name ends in ``_deg``; the code conv
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -364,13 +365,20 @@ def _coerce(section: str, name: str, current: Any, value: Any) -> Any:
                             f"(expected {type(current).__name__})") from None
 
 
+def _did_you_mean(word: str, known: set[str], prefix: str = "") -> str:
+    """``"; did you mean 'x'?"`` for the closest known name, or ``""``."""
+    close = difflib.get_close_matches(word, sorted(known), n=1, cutoff=0.6)
+    return f"; did you mean {prefix}{close[0]}?" if close else ""
+
+
 def apply_overrides(config: Config, overrides: dict[str, dict[str, Any]]) -> Config:
     """Return a copy of ``config`` with ``{section: {name: value}}`` applied, checked."""
     sections = {f.name for f in dataclasses.fields(config)}
     out = dataclasses.replace(config)
     for section, values in overrides.items():
         if section not in sections:
-            raise FuzzysegError(f"unknown parameter section {section!r} "
+            hint = _did_you_mean(section, sections)
+            raise FuzzysegError(f"unknown parameter section {section!r}{hint} "
                                 f"(known: {', '.join(sorted(sections))})")
         if not isinstance(values, dict):
             raise FuzzysegError(f"parameter section {section!r} must be a table")
@@ -379,7 +387,8 @@ def apply_overrides(config: Config, overrides: dict[str, dict[str, Any]]) -> Con
         changes = {}
         for name, value in values.items():
             if name not in names:
-                raise FuzzysegError(f"unknown parameter {section}.{name}")
+                raise FuzzysegError(f"unknown parameter {section}.{name}"
+                                    f"{_did_you_mean(name, names, section + '.')}")
             changes[name] = _coerce(section, name, getattr(sec, name), value)
         setattr(out, section, dataclasses.replace(sec, **changes))
     return out

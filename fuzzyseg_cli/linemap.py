@@ -64,6 +64,30 @@ class LineMap:
         lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
         return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
 
+    def rasterise(self, resolution: float = 0.05, margin: float = 0.5
+                  ) -> tuple[np.ndarray, tuple[float, float]]:
+        """The segments drawn into an occupancy grid: ``(occupied, origin)``.
+
+        ``occupied`` bool (rows, cols), row 0 at the bottom (``origin`` y), one cell per
+        ``resolution`` [m]; ``origin`` (x, y) [m] is the lower-left corner of cell (0, 0), the
+        map's bounds grown by ``margin``. Each segment marks every cell it passes through
+        (sampled at a quarter cell).
+        """
+        if resolution <= 0:
+            raise FuzzysegError(f"resolution must be positive, got {resolution}")
+        x0, y0, x1, y1 = self.bounds(margin)
+        cols = max(1, int(np.ceil((x1 - x0) / resolution)))
+        rows = max(1, int(np.ceil((y1 - y0) / resolution)))
+        grid = np.zeros((rows, cols), dtype=bool)
+        for a, b in zip(self.starts, self.ends, strict=True):
+            n = int(np.ceil(np.linalg.norm(b - a) / (0.25 * resolution))) + 1
+            t = np.linspace(0.0, 1.0, n)[:, None]
+            pts = a + t * (b - a)
+            c = np.clip(((pts[:, 0] - x0) / resolution).astype(int), 0, cols - 1)
+            r = np.clip(((pts[:, 1] - y0) / resolution).astype(int), 0, rows - 1)
+            grid[r, c] = True
+        return grid, (x0, y0)
+
     def select(self, mask: np.ndarray) -> LineMap:
         """The map restricted to the segments where ``mask`` is true."""
         pick = lambda a: None if a is None else a[mask]  # noqa: E731

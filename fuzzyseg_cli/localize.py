@@ -165,7 +165,8 @@ class Localizer:
     """
 
     def __init__(self, line_map: LineMap, config: Config, laser: LaserScans | None = None,
-                 sonar: SonarReadings | None = None) -> None:
+                 sonar: SonarReadings | None = None,
+                 initial_pose: tuple[float, ...] | None = None) -> None:
         if laser is None and sonar is None:
             raise FuzzysegError("a localizer needs a laser or a sonar ring")
         self.started = (time.perf_counter(), time.process_time())  # wall, CPU [s]
@@ -173,7 +174,11 @@ class Localizer:
         self.line_map = line_map
         self.laser = laser
         gcfg = config.grid
-        self.grid = PossibilityGrid.ignorance(line_map, gcfg)
+        if initial_pose is None:
+            self.grid = PossibilityGrid.ignorance(line_map, gcfg)
+        else:  # (x, y, θ, σ_xy, σ_θ): a known start instead of total ignorance
+            self.grid = PossibilityGrid.around(line_map, gcfg, initial_pose[:3],
+                                               *initial_pose[3:5])
         self.observer = Observer(self.grid, line_map, gcfg,
                                  laser_range=laser.range_max if laser is not None else None,
                                  sonar_range=sonar.max_range if sonar is not None else None)
@@ -335,8 +340,12 @@ class RunRecorder:
 
 def localize(log: Log, line_map: LineMap, config: Config,
              sensors: tuple[str, ...] = ("laser", "sonar"),
-             progress: Callable[[int, int], None] | None = None) -> LocalizationRun:
-    """Global localization of ``log`` in ``line_map`` (frame ``map``) from total ignorance.
+             progress: Callable[[int, int], None] | None = None,
+             initial_pose: tuple[float, float, float, float, float] | None = None
+             ) -> LocalizationRun:
+    """Global localization of ``log`` in ``line_map`` (frame ``map``) from total ignorance,
+    or from ``initial_pose`` ``(x [m], y [m], θ [rad], σ_xy [m], σ_θ [rad])`` when given
+    (``PossibilityGrid.around``; the run's ``run_info.extra["start"]`` says so).
 
     ``sensors``: any of ``"laser"``, ``"sonar"``. Returns one :class:`Estimates` row per
     cycle, a :class:`BeliefSnapshot` at most every ``grid.snapshot_period`` s, and the
@@ -355,5 +364,11 @@ def localize(log: Log, line_map: LineMap, config: Config,
         config = dataclasses.replace(config, fusion=dataclasses.replace(
             fcfg, max_travel=min(fcfg.max_travel, fcfg.sparse_step)))
     localizer = Localizer(line_map, config, log.scans if use_laser else None,
-                          log.sonar if use_sonar else None)
-    return localizer.run(log, sensors, progress)
+                          log.sonar if use_sonar else None, initial_pose)
+    run = localizer.run(log, sensors, progress)
+    if initial_pose is not None:
+        x, y, theta, sxy, sth = initial_pose
+        run.run_info.extra["start"] = (f"initial pose ({x:g} m, {y:g} m, "
+                                       f"{math.degrees(theta):.1f}°), σ_xy {sxy:g} m, "
+                                       f"σ_θ {math.degrees(sth):.1f}°")
+    return run

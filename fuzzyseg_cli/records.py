@@ -329,3 +329,5 @@ class LocalizationRun:
     line_map: LineMap | None
     beliefs: list[BeliefSnapshot] = field(default_factory=list)
     run_info: RunInfo = field(default_factory=RunInfo)
+    #: the log's laser scans when the results carry them (``/scan``, for the scan fit)
+    scans: LaserScans | None = None

@@ -173,3 +173,81 @@ def test_intel_localizes_within_the_issue_targets() -> None:
     assert r["position_error_m"]["max"] <= 0.6
     assert r["box_containment"] >= 0.95
     assert r["heading_error_deg"]["mean"] <= 2.0
+
+
+@needs_olin
+@pytest.mark.realdata
+def test_olin_scan_fit_agrees_with_an_independent_computation(olin_runs, tmp_path):
+    """metrics.json's scan_fit.within_10cm against a computation that shares no code with
+    fuzzyseg: rosbags reads the bag and the results, the laser mount is chained from
+    /tf_static by hand, and distances come from a k-d tree over the map's segments sampled
+    every 5 mm (so they are at most 2.5 mm too long)."""
+    scipy_spatial = pytest.importorskip("scipy.spatial")
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    res = olin_runs["mcap"]
+    report = tmp_path / "report"
+    assert main(["report", str(res), "--out", str(report), "--quiet"]) == 0
+    fit = json.loads((report / "metrics.json").read_text())["runs"][0]["scan_fit"]
+    assert fit is not None and fit["scans"] > 100
+
+    def yaw(q):
+        return np.arctan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    est, converged = {}, []
+    with AnyReader([res], default_typestore=store) as r:
+        for conn, _, raw in r.messages([c for c in r.connections if c.topic == "/localization"]):
+            m = r.deserialize(raw, conn.msgtype)
+            t = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+            est[t] = (m.x, m.y, m.theta)
+            converged.append((t, m.converged))
+    t_first = min(t for t, c in converged if c)
+    with open(res, "rb") as f:
+        segs = json.loads(next(a for a in make_reader(f).iter_attachments()
+                               if a.name == "map.json").data)["segments"]
+    samples = []
+    for s in segs:
+        a, b = np.array(s["start"]), np.array(s["end"])
+        n = int(np.ceil(np.linalg.norm(b - a) / 0.005)) + 1
+        samples.append(a + np.linspace(0, 1, n)[:, None] * (b - a))
+    tree = scipy_spatial.cKDTree(np.vstack(samples))
+    edges, scans = {}, []
+    with AnyReader([OLIN["mcap"]], default_typestore=store) as r:
+        for conn, _, raw in r.messages([c for c in r.connections
+                                        if c.topic in ("/tf_static", "/scan")]):
+            m = r.deserialize(raw, conn.msgtype)
+            if conn.topic == "/tf_static":
+                for tf in m.transforms:
+                    tr = tf.transform.translation
+                    edges[tf.child_frame_id.lstrip("/")] = (
+                        tf.header.frame_id.lstrip("/"), tr.x, tr.y, yaw(tf.transform.rotation))
+            else:
+                scans.append(m)
+    frame = scans[0].header.frame_id.lstrip("/")
+    mx = my = mt = 0.0  # the laser in base_link, composed from the laser up
+    while frame != "base_link":
+        parent, x, y, t = edges[frame]
+        mx, my = x + np.cos(t) * mx - np.sin(t) * my, y + np.sin(t) * mx + np.cos(t) * my
+        mt += t
+        frame = parent
+    near, total = 0, 0
+    for m in scans:
+        t = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+        if t < t_first or t not in est:
+            continue
+        r = np.asarray(m.ranges, dtype=float)
+        a = m.angle_min + m.angle_increment * np.arange(len(r))
+        ok = np.isfinite(r) & (r > m.range_min) & (r < m.range_max)
+        x, y, th = est[t]
+        lx, ly = x + np.cos(th) * mx - np.sin(th) * my, y + np.sin(th) * mx + np.cos(th) * my
+        px = lx + r[ok] * np.cos(th + mt + a[ok])
+        py = ly + r[ok] * np.sin(th + mt + a[ok])
+        d, _ = tree.query(np.column_stack([px, py]))
+        near += int(np.sum(d <= 0.10))
+        total += len(d)
+    assert total > 10_000
+    print(f"scan_fit.within_10cm {fit['within_10cm']:.4f}, independent {near / total:.4f}")
+    assert abs(fit["within_10cm"] - near / total) < 0.05

@@ -95,6 +95,27 @@ class PossibilityGrid:
                                np.full(shape, FULL, np.float32), np.full(shape, FULL, np.float32),
                                np.zeros(shape, np.float32))
 
+    @staticmethod
+    def around(line_map: LineMap, config: GridConfig, pose: tuple[float, float, float],
+               sigma_xy: float, sigma_theta: float) -> PossibilityGrid:
+        """A belief around a known pose ``(x [m], y [m], θ [rad])`` in ``map`` (like AMCL's
+        initial pose), on the grid :meth:`ignorance` would build: the height is 1 within
+        ``sigma_xy`` [m] of ``(x, y)``, falls linearly to 0 at ``3 sigma_xy``, and is 0
+        beyond; every cell's heading trapezoid is centred on θ with core ``sigma_theta`` and
+        support ``3 sigma_theta`` [rad] (capped at any heading); no bias."""
+        if not (sigma_xy > 0 and sigma_theta > 0):
+            raise FuzzysegError("the initial pose's sigmas must be positive")
+        g = PossibilityGrid.ignorance(line_map, config)
+        rows, cols = g.shape
+        cx = g.origin[0] + (np.arange(cols) + 0.5) * g.cell_size
+        cy = g.origin[1] + (np.arange(rows) + 0.5) * g.cell_size
+        d = np.hypot(cx[None, :] - pose[0], cy[:, None] - pose[1])
+        g.height[:] = np.clip((3.0 * sigma_xy - d) / (2.0 * sigma_xy), 0.0, 1.0)
+        g.heading[:] = geometry.wrap(float(pose[2]))
+        g.core[:] = min(float(sigma_theta), FULL)
+        g.support[:] = min(3.0 * float(sigma_theta), FULL)
+        return g
+
     def copy(self) -> PossibilityGrid:
         return replace(self, height=self.height.copy(), heading=self.heading.copy(),
                        core=self.core.copy(), support=self.support.copy(), bias=self.bias.copy(),

@@ -155,3 +155,21 @@ def table_stamps(table: np.ndarray, log_times: list[int]) -> np.ndarray:
 
 def same_bytes(table: np.ndarray, lo: int, hi: int) -> bool:
     return bool(np.all(table[:, lo:hi] == table[0, lo:hi]))
+
+
+def pack_tf(stamps_ns: np.ndarray, poses: np.ndarray, parent: str, child: str) -> list[bytes]:
+    """``tf2_msgs/TFMessage`` bytes, one planar transform ``parent`` -> ``child`` each.
+
+    ``poses`` (N, 3) are ``(x [m], y [m], yaw [rad])`` of ``child`` in ``parent``.
+    """
+    poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+    n = len(poses)
+    frame, pos = cdr_string(parent, 12)  # after the count (4) and the stamp (8)
+    kid, pos = cdr_string(child, pos)
+    pad = b"\x00" * (-pos % 8)
+    body = np.zeros((n, 7))  # translation (3), rotation (4)
+    body[:, 0:2] = poses[:, :2]
+    body[:, 5] = np.sin(poses[:, 2] / 2.0)
+    body[:, 6] = np.cos(poses[:, 2] / 2.0)
+    return pack_rows(n, CDR_LE + struct.pack("<I", 1), stamp_bytes(stamps_ns),
+                     frame + kid + pad, body.astype("<f8").view(np.uint8))

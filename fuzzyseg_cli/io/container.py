@@ -14,8 +14,9 @@ salvages the intact part into a new, valid file.
 
 from __future__ import annotations
 
+import heapq
 from collections import defaultdict
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from mcap.exceptions import McapError
@@ -42,6 +43,7 @@ LATCHED_QOS = (
     "  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n"
     "  avoid_ros_namespace_conventions: false"
 )
+LATCHED_TOPICS = ("/tf_static", "/map", "/map/segments")
 
 
 class McapOut:
@@ -70,12 +72,17 @@ class McapOut:
         self.sequence: dict[int, int] = {}
         self.pending: list[tuple[int, int, int, bytes]] = []
 
-    def channel(self, topic: str, typename: str) -> int:
+    def channel(self, topic: str, typename: str, definition: str | None = None) -> int:
+        """The channel of ``topic`` (registered on first use, with ``definition`` or our
+        type store's ``ros2msg`` text of ``typename``)."""
         if topic not in self.channels:
-            if typename not in self.schemas:
-                self.schemas[typename] = self.writer.register_schema(
-                    name=typename, encoding="ros2msg", data=msgdef_text(typename).encode())
-            meta = {"offered_qos_profiles": LATCHED_QOS} if topic == "/tf_static" else {}
+            key = typename if definition is None else f"{typename}\n{definition}"
+            if key not in self.schemas:
+                text = msgdef_text(typename) if definition is None else definition
+                self.schemas[key] = self.writer.register_schema(
+                    name=typename, encoding="ros2msg", data=text.encode())
+            typename = key
+            meta = {"offered_qos_profiles": LATCHED_QOS} if topic in LATCHED_TOPICS else {}
             cid = self.writer.register_channel(topic=topic, message_encoding="cdr",
                                                schema_id=self.schemas[typename], metadata=meta)
             self.channels[topic] = cid
@@ -91,9 +98,15 @@ class McapOut:
         self.pending.append((int(stamp_ns), len(self.pending), cid, raw))
 
     def finish(self, attachments: dict[str, bytes], metadata: dict[str, dict[str, str]],
-               stamp_ns: int) -> None:
+               stamp_ns: int, stream: Iterable[tuple[int, str, str, str, bytes]] = ()) -> None:
+        """Write the queued messages merged in log-time order with ``stream``: (stamp [ns],
+        topic, type, definition, CDR bytes) in time order, written as they come (a copied
+        log is never held in memory)."""
         self.pending.sort(key=lambda p: (p[0], p[1]))
-        for stamp, _, cid, raw in self.pending:
+        streamed = ((stamp, -1, self.channel(topic, typename, definition), raw)
+                    for stamp, topic, typename, definition, raw in stream)
+        for stamp, _, cid, raw in heapq.merge(self.pending, streamed,
+                                              key=lambda p: (p[0], p[1] >= 0)):
             seq = self.sequence[cid] = self.sequence[cid] + 1
             self.writer.add_message(cid, log_time=stamp, data=raw, publish_time=stamp,
                                     sequence=seq)
@@ -106,11 +119,12 @@ class McapOut:
 
 
 def write_mcap(path: str | Path, fill: callable, attachments: dict[str, bytes],
-                metadata: dict[str, dict[str, str]], stamp_ns: int) -> None:
-    with atomic_path(path) as tmp, open(tmp, "wb") as stream:
-        out = McapOut(stream, summary_offsets=bool(attachments) and bool(metadata))
+                metadata: dict[str, dict[str, str]], stamp_ns: int,
+                stream: Iterable[tuple[int, str, str, str, bytes]] = ()) -> None:
+    with atomic_path(path) as tmp, open(tmp, "wb") as out_file:
+        out = McapOut(out_file, summary_offsets=bool(attachments) and bool(metadata))
         fill(out)
-        out.finish(attachments, metadata, stamp_ns)
+        out.finish(attachments, metadata, stamp_ns, stream)
 
 
 class Bag:
@@ -134,6 +148,18 @@ class Bag:
     def decode(self, raw: bytes, topic: str) -> object:
         """The message of ``topic`` that ``raw`` encodes."""
         raise NotImplementedError
+
+    def read_raw_ordered(self, topics: set[str]) -> Iterator[tuple[str, int, bytes]]:
+        """As :meth:`read_raw`, in log-time order."""
+        return self.read_raw(topics)
+
+    def definition(self, topic: str) -> str:
+        """The ``ros2msg`` text of ``topic``'s type (as embedded in the file, if it is)."""
+        return self.store.generate_msgdef(self.topics[topic], ros_version=2)[0]
+
+    def encode(self, msg: object, topic: str) -> bytes:
+        """CDR bytes of a message of ``topic``'s type."""
+        return bytes(self.store.serialize_cdr(msg, self.topics[topic]))
 
     def read(self, topics: set[str]) -> Iterator[tuple[str, int, object]]:
         """Yield (topic, log time [ns], decoded message) of ``topics``."""
@@ -252,15 +278,20 @@ class McapFile:
             self.start_ns = min(m.log_time for m in self.messages)
             self.end_ns = max(m.log_time for m in self.messages)
 
-    def iter_raw(self, channel_ids: set[int]) -> Iterator[tuple[int, int, bytes]]:
+    def iter_raw(self, channel_ids: set[int], ordered: bool = False
+                 ) -> Iterator[tuple[int, int, bytes]]:
         if self.messages is not None:
-            for m in self.messages:
+            msgs = sorted(self.messages, key=lambda m: m.log_time) if ordered else self.messages
+            for m in msgs:
                 if m.channel_id in channel_ids:
                     yield m.channel_id, m.log_time, m.data
             return
+        if not channel_ids:
+            return
         topics = [self.channels[c].topic for c in channel_ids]
         try:
-            for _, channel, m in self.reader.iter_messages(topics=topics, log_time_order=False):
+            for _, channel, m in self.reader.iter_messages(topics=topics,
+                                                           log_time_order=ordered):
                 yield channel.id, m.log_time, m.data
         except (McapError, ValueError, EOFError) as exc:
             raise FuzzysegError(f"{self.path}: damaged MCAP file ({exc})") from None
@@ -318,6 +349,7 @@ class McapBag(Bag):
             self.metadata_names += f.metadata_names
         self.start_ns = min(starts, default=0)
         self.end_ns = max(ends, default=0)
+        self.definitions = definitions
         self.store, self.undecodable = typestore_from_definitions(
             {k: v for k, v in definitions.items() if k})
 
@@ -334,6 +366,17 @@ class McapBag(Bag):
             ids = {cid for cid, ch in f.channels.items() if ch.topic in topics}
             for cid, log_time, raw in f.iter_raw(ids):
                 yield f.channels[cid].topic, log_time, raw
+
+    def read_raw_ordered(self, topics: set[str]) -> Iterator[tuple[str, int, bytes]]:
+        def one(f: McapFile) -> Iterator[tuple[str, int, bytes]]:
+            ids = {cid for cid, ch in f.channels.items() if ch.topic in topics}
+            for cid, log_time, raw in f.iter_raw(ids, ordered=True):
+                yield f.channels[cid].topic, log_time, raw
+        return heapq.merge(*(one(f) for f in self.files), key=lambda m: m[1])
+
+    def definition(self, topic: str) -> str:
+        text = self.definitions.get(self.topics[topic], "")
+        return text if text.strip() else super().definition(topic)
 
     def decode(self, raw: bytes, topic: str) -> object:
         typename = self.topics[topic]

@@ -25,6 +25,7 @@ from .cdr import (
     pack_odometry,
     pack_scans,
     pack_sonar,
+    pack_tf,
     same_bytes,
     stamp_of,
     table_stamps,
@@ -51,13 +52,22 @@ def add_track(out: McapOut, topic: str, track: PoseTrack) -> None:
         out.add_raw(topic, ODOMETRY, raw, int(stamp))
 
 
+def add_tf(out: McapOut, track: PoseTrack, parent: str = "odom",
+           child: str = "base_link") -> None:
+    """``/tf``: ``parent`` -> ``child`` at every pose of ``track``."""
+    for stamp, raw in zip(track.stamps_ns, pack_tf(track.stamps_ns, track.poses, parent, child),
+                          strict=True):
+        out.add_raw("/tf", TF_MESSAGE, raw, int(stamp))
+
+
 def write_log(path: str | Path, log: Log,
               metadata: dict[str, dict[str, str]] | None = None) -> None:
     """Write ``log`` as an MCAP ROS 2 log (docs/formats.md "Logs"), atomically.
 
     Topics ``/scan``, ``/sonar`` (one Range per reading, frame ``sonar_<i>``), ``/odom``,
-    ``/ground_truth``, ``/tf_static`` (``base_link`` -> laser and sonar frames from the
-    mounts); attachment ``map.json``; MCAP metadata from ``log.metadata`` and ``metadata``.
+    ``/tf`` (``odom`` -> ``base_link`` at every odometry stamp, REP 105), ``/ground_truth``,
+    ``/tf_static`` (``base_link`` -> laser and sonar frames from the mounts); attachment
+    ``map.json``; MCAP metadata from ``log.metadata`` and ``metadata``.
     """
     start = log.start_ns
 
@@ -78,6 +88,7 @@ def write_log(path: str | Path, log: Log,
             for stamp, raw in zip(log.sonar.stamps_ns, pack_sonar(log.sonar), strict=True):
                 out.add_raw("/sonar", RANGE, raw, int(stamp))
         add_track(out, "/odom", log.odom)
+        add_tf(out, log.odom)
         if log.ground_truth is not None:
             add_track(out, "/ground_truth", log.ground_truth)
 
@@ -120,6 +131,21 @@ class TrackBuilder:
         vel = rows[:, 3:5] if self.typename == ODOMETRY and np.any(rows[:, 3:5]) else None
         return PoseTrack(stamps, rows[:, :3].copy(), self.frame_id or frame_id,
                          self.child or child, None if vel is None else vel.copy())
+
+
+def read_track(path: str | Path, topic: str) -> PoseTrack:
+    """The poses on ``topic`` (Odometry, PoseStamped or PoseWithCovarianceStamped) of any
+    MCAP or bag, sorted by header stamp; frames as the messages name them."""
+    with open_bag(path) as bag:
+        if topic not in bag.topics:
+            raise _missing_topic(bag, "pose", topic, "--topic")
+        check_type(bag, topic, POSE_TYPES)
+        builder = TrackBuilder(bag.topics[topic])
+        for _, log_time, msg in bag.read({topic}):
+            builder.add(msg, log_time)
+    if not builder.stamps:
+        raise FuzzysegError(f"{path}: topic {topic} has no messages")
+    return builder.track("map", "base_link")
 
 
 def _missing_topic(bag: Bag, what: str, topic: str, option: str) -> FuzzysegError:
@@ -234,6 +260,35 @@ def read_log(path: str | Path, *, scan_topic: str | None = "/scan",
                                           f"{bag.path}: attachment {MAP_ATTACHMENT}")
         return Log(odom=odom_track, scans=scans, sonar=sonar, ground_truth=ground_truth,
                    line_map=line_map, metadata=bag.metadata())
+
+
+def read_scans(bag: Bag, topic: str = "/scan", base_frame: str = "base_link"
+               ) -> LaserScans | None:
+    """The laser scans on ``topic`` of an opened bag with their mount from ``/tf_static``
+    (as :func:`read_log` reads them), or ``None`` when the bag has no such topic."""
+    if bag.topics.get(topic) != LASER_SCAN or not bag.counts.get(topic):
+        return None
+    wanted = {topic}
+    if bag.topics.get("/tf_static") == TF_MESSAGE:
+        wanted.add("/tf_static")
+    times, raws, edges = [], [], []
+    for t, log_time, raw in bag.read_raw(wanted):
+        if t == topic:
+            times.append(log_time)
+            raws.append(raw)
+            continue
+        for tr in bag.decode(raw, t).transforms:
+            edges.append((frame_name(tr.header.frame_id), frame_name(tr.child_frame_id),
+                          matrix(tr.transform.translation, tr.transform.rotation)))
+    if not raws:
+        return None
+    tree = tree_from(edges, frame_name(base_frame))
+    scans = _decode_scans(bag, topic, times, raws)
+    if scans.frame_id in tree:
+        scans.mount = planar(tree[scans.frame_id])
+        if tree[scans.frame_id][2, 2] < 0:
+            turn_upright(scans)
+    return scans
 
 
 def _decode_scans(bag: Bag, topic: str, times: list[int], raws: list[bytes]) -> LaserScans:

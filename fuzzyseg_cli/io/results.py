@@ -1,26 +1,39 @@
 """Localization results files (docs/formats.md "Localization results").
 
 ``/estimate`` (PoseWithCovarianceStamped) and ``/localization`` (LocalizationState), one
-per cycle in frame ``map``; ``/belief`` (OccupancyGrid); ``/ground_truth`` copied from the
-log; the map as attachment ``map.json``; metadata ``fuzzyseg.run``.
+per cycle in frame ``map``; ``/localization/markers`` (the uncertainty box); ``/tf``
+(``map`` -> ``odom`` per cycle, REP 105); ``/map`` (OccupancyGrid) and ``/map/segments``
+(MarkerArray) from the line map; ``/belief`` (OccupancyGrid); ``/ground_truth`` copied from
+the log; by default the log's own ``/scan``, ``/sonar``, ``/odom``, ``/tf``, ``/tf_static``
+copied as raw CDR bytes; the map as attachment ``map.json``; metadata ``fuzzyseg.run``.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import FuzzysegError
+from ..geometry import compose, interpolate_track, inverse
 from ..linemap import LineMap
-from ..records import BeliefSnapshot, Estimates, LocalizationRun, RunInfo
-from .cdr import header_msg, pose_msg, ros_time, stamp_of
+from ..records import BeliefSnapshot, Estimates, LocalizationRun, PoseTrack, RunInfo
+from .cdr import frame_name, header_msg, pack_tf, pose_msg, ros_time, stamp_of
 from .container import McapOut, check_type, open_bag, topic_list, write_mcap
 from .files import file_stem
 from .linemap import line_map_from_json
-from .logs import MAP_ATTACHMENT, TrackBuilder, add_track
-from .messages import LOCALIZATION_STATE, OCCUPANCY_GRID, POSE_COV_STAMPED, POSE_TYPES, new
+from .logs import MAP_ATTACHMENT, TrackBuilder, add_tf, add_track, read_scans
+from .messages import (
+    LOCALIZATION_STATE,
+    MARKER_ARRAY,
+    OCCUPANCY_GRID,
+    POSE_COV_STAMPED,
+    POSE_TYPES,
+    TF_MESSAGE,
+    new,
+)
 
 RUN_METADATA = "fuzzyseg.run"
 
@@ -47,16 +60,157 @@ def _covariance(est: Estimates, i: int) -> np.ndarray:
     return cov
 
 
-def write_results(path: str | Path, run: LocalizationRun) -> None:
+#: Resolution of ``/map``, the line map drawn as an occupancy grid [m/cell].
+MAP_RESOLUTION = 0.05
+
+
+#: RGBA of each material on ``/map/segments`` (as in the report's figures).
+MATERIAL_COLOURS = {"wall": (0.1, 0.1, 0.1, 1.0), "glass": (0.35, 0.7, 1.0, 1.0),
+                    "dark": (0.55, 0.55, 0.55, 1.0)}
+
+
+#: Topics of the log copied into results by default (docs/formats.md).
+INPUT_TOPICS = ("/scan", "/sonar", "/odom", "/tf", "/tf_static")
+
+
+def _point(x: float, y: float) -> object:
+    return new("geometry_msgs/msg/Point", x=float(x), y=float(y))
+
+
+def _marker(header: object, ns: str, points: list, rgba: tuple, width: float,
+            kind: int = 5) -> object:
+    """A LINE_LIST (5) or LINE_STRIP (4) marker, frame of ``header``."""
+    r, g, b, a = rgba
+    return new("visualization_msgs/msg/Marker", header=header, ns=ns, id=0, type=kind, action=0,
+               pose=pose_msg(0.0, 0.0, 0.0), scale=new("geometry_msgs/msg/Vector3", x=width),
+               color=new("std_msgs/msg/ColorRGBA", r=r, g=g, b=b, a=a), points=points)
+
+
+def map_grid_msg(line_map: LineMap, stamp_ns: int, resolution: float = MAP_RESOLUTION) -> object:
+    """``/map``: the line map rasterised, occupied 100, free 0, frame ``map``."""
+    occupied, origin = line_map.rasterise(resolution)
+    rows, cols = occupied.shape
+    info = new("nav_msgs/msg/MapMetaData", map_load_time=ros_time(stamp_ns),
+               resolution=float(resolution), width=cols, height=rows,
+               origin=pose_msg(origin[0], origin[1], 0.0))
+    return new(OCCUPANCY_GRID, header=header_msg(stamp_ns, "map"), info=info,
+               data=(occupied.astype(np.int8) * 100).reshape(-1))
+
+
+def map_markers_msg(line_map: LineMap, stamp_ns: int) -> object:
+    """``/map/segments``: one LINE_LIST per material; for a fuzzy map also the support of
+    each segment's distance trapezoid (its fuzzy width), as two thin lines beside it."""
+    header = header_msg(stamp_ns, "map")
+    markers = []
+    for material, rgba in MATERIAL_COLOURS.items():
+        pick = np.flatnonzero(line_map.materials == material)
+        if len(pick) == 0:
+            continue
+        pts = [_point(*p) for i in pick for p in (line_map.starts[i], line_map.ends[i])]
+        markers.append(_marker(header, f"map/{material}", pts, rgba, 0.05))
+    if line_map.is_fuzzy:
+        pts = []
+        for i in range(len(line_map)):
+            normal = np.array([math.cos(line_map.theta[i]), math.sin(line_map.theta[i])])
+            for off in (line_map.t_rho[i, 0], line_map.t_rho[i, 3]):
+                pts += [_point(*(line_map.starts[i] + off * normal)),
+                        _point(*(line_map.ends[i] + off * normal))]
+        markers.append(_marker(header, "map/fuzzy_width", pts, (1.0, 0.5, 0.0, 0.6), 0.01))
+    return new(MARKER_ARRAY, markers=markers)
+
+
+def box_markers_msg(est: Estimates, i: int, arrow_m: float = 0.6) -> object:
+    """``/localization/markers``: the uncertainty box of cycle ``i`` (x-y rectangle, and the
+    heading interval as two rays from the estimate), green when converged, orange before."""
+    header = header_msg(int(est.stamps_ns[i]), "map")
+    (x0, x1), (y0, y1) = est.box_x[i], est.box_y[i]
+    rect = [_point(x, y) for x, y in ((x0, y0), (x1, y0), (x1, y1), (x0, y1), (x0, y0))]
+    rgba = (0.1, 0.8, 0.2, 0.9) if est.converged[i] else (1.0, 0.55, 0.0, 0.9)
+    x, y = est.poses[i, :2]
+    rays = []
+    if _heading_width(est.box_theta[i]) < 2 * math.pi - 1e-9:
+        for a in est.box_theta[i]:
+            rays += [_point(x, y), _point(x + arrow_m * math.cos(a), y + arrow_m * math.sin(a))]
+    return new(MARKER_ARRAY, markers=[_marker(header, "localization/box", rect, rgba, 0.03, 4),
+                                      _marker(header, "localization/heading", rays, rgba, 0.02)])
+
+
+def map_to_odom(est: Estimates, odom: PoseTrack) -> tuple[np.ndarray, np.ndarray]:
+    """``map`` -> ``odom`` per cycle (REP 105): ``estimate ⊕ ⊖odom(t)``, with the odometry
+    linearly interpolated to each estimate's stamp (held at its ends). Returns the stamps
+    [ns] and poses (N, 3) of the cycles."""
+    t = np.asarray(odom.stamps_ns, dtype=np.int64)
+    q = np.clip(np.asarray(est.stamps_ns, dtype=np.int64), t[0], t[-1])
+    at, _, _ = interpolate_track(t, np.asarray(odom.poses, float), q)
+    return np.asarray(est.stamps_ns, dtype=np.int64), compose(est.poses, inverse(at))
+
+
+def _input_stream(path: str | Path, topics: dict[str, str]) -> Iterator[tuple]:
+    """The log's messages of ``topics`` (input name -> output name) as raw CDR, in time
+    order; a ``map`` -> ``odom`` transform in ``/tf`` (AMCL or SLAM) is left out."""
+    with open_bag(path) as bag:
+        wanted = {t for t in topics if t in bag.topics}
+        defs = {t: bag.definition(t) for t in wanted}
+        for topic, log_time, raw in bag.read_raw_ordered(wanted):
+            if topic == "/tf" and bag.topics[topic] == TF_MESSAGE:
+                msg = bag.decode(raw, topic)
+                keep = [t for t in msg.transforms
+                        if (frame_name(t.header.frame_id), frame_name(t.child_frame_id))
+                        != ("map", "odom")]
+                if not keep:
+                    continue
+                if len(keep) < len(msg.transforms):
+                    msg.transforms = keep
+                    raw = bag.encode(msg, topic)
+            yield log_time, topics[topic], bag.topics[topic], defs[topic], raw
+
+
+def _tf_has_odom(path: str | Path, base_frame: str) -> bool:
+    """Whether the log's ``/tf`` carries ``odom`` -> ``base_frame`` (looks at its first
+    messages only)."""
+    with open_bag(path) as bag:
+        if bag.topics.get("/tf") != TF_MESSAGE:
+            return False
+        for n, (_, _, msg) in enumerate(bag.read({"/tf"})):
+            if any((frame_name(t.header.frame_id), frame_name(t.child_frame_id))
+                   == ("odom", base_frame) for t in msg.transforms):
+                return True
+            if n > 200:
+                break
+    return False
+
+
+def write_results(path: str | Path, run: LocalizationRun, odom: PoseTrack | None = None,
+                  inputs: str | Path | None = None,
+                  input_topics: dict[str, str] | None = None,
+                  base_frame: str = "base_link") -> None:
     """Write a localization run as MCAP (docs/formats.md "Localization results"), atomically.
 
-    ``/estimate`` and ``/localization`` one per cycle (frame ``map``), ``/belief`` from
-    ``run.beliefs`` (heights x 100 as int8), ``/ground_truth`` when present, attachment
-    ``map.json``, metadata ``fuzzyseg.run`` = ``run.run_info``.
+    ``/estimate`` and ``/localization`` one per cycle (frame ``map``), the box on
+    ``/localization/markers``, ``/belief`` from ``run.beliefs`` (heights x 100 as int8),
+    ``/map`` and ``/map/segments`` from ``run.line_map``, ``/ground_truth`` when present,
+    attachment ``map.json``, metadata ``fuzzyseg.run`` = ``run.run_info``. With ``odom``
+    (the log's odometry, ``odom`` -> ``base_link``): ``/tf`` ``map`` -> ``odom`` per cycle.
+    With ``inputs`` (the log's path): its ``input_topics`` (log topic -> results topic,
+    default :data:`INPUT_TOPICS` under their own names) copied as raw bytes; when that copy
+    has no ``odom`` -> ``base_frame`` on ``/tf``, it is added from ``odom``.
     """
     est = run.estimates
+    if inputs is not None and input_topics is None:
+        input_topics = {t: t for t in INPUT_TOPICS}
 
     def fill(out: McapOut) -> None:
+        start = int(est.stamps_ns[0]) if len(est) else 0
+        if run.line_map is not None and len(run.line_map):
+            out.add("/map", OCCUPANCY_GRID, map_grid_msg(run.line_map, start), start)
+            out.add("/map/segments", MARKER_ARRAY, map_markers_msg(run.line_map, start), start)
+        if odom is not None and len(odom) and len(est):
+            stamps, poses = map_to_odom(est, odom)
+            for stamp, raw in zip(stamps, pack_tf(stamps, poses, "map", "odom"), strict=True):
+                out.add_raw("/tf", TF_MESSAGE, raw, int(stamp))
+            copied = inputs is not None and "/tf" in input_topics
+            if not (copied and _tf_has_odom(inputs, frame_name(base_frame))):
+                add_tf(out, odom, "odom", frame_name(base_frame))
         for i in range(len(est)):
             stamp = int(est.stamps_ns[i])
             header = header_msg(stamp, "map")
@@ -71,6 +225,7 @@ def write_results(path: str | Path, run: LocalizationRun) -> None:
                         box_y=np.asarray(est.box_y[i], dtype=np.float64),
                         box_theta=np.asarray(est.box_theta[i], dtype=np.float64))
             out.add("/localization", LOCALIZATION_STATE, state, stamp)
+            out.add("/localization/markers", MARKER_ARRAY, box_markers_msg(est, i), stamp)
         for b in run.beliefs:
             rows, cols = b.heights.shape
             data = np.clip(np.rint(np.nan_to_num(b.heights) * 100.0), 0, 100).astype(np.int8)
@@ -85,7 +240,9 @@ def write_results(path: str | Path, run: LocalizationRun) -> None:
 
     attachments = {} if run.line_map is None else {MAP_ATTACHMENT: run.line_map.to_json().encode()}
     start = int(est.stamps_ns[0]) if len(est) else 0
-    write_mcap(path, fill, attachments, {RUN_METADATA: run.run_info.to_metadata()}, start)
+    stream = () if inputs is None else _input_stream(inputs, input_topics)
+    write_mcap(path, fill, attachments, {RUN_METADATA: run.run_info.to_metadata()}, start,
+               stream)
 
 
 def read_results(path: str | Path, with_beliefs: bool = True) -> LocalizationRun:
@@ -129,6 +286,7 @@ def read_results(path: str | Path, with_beliefs: bool = True) -> LocalizationRun
             line_map = line_map_from_json(data.decode("utf-8", "replace"),
                                           f"{bag.path}: attachment {MAP_ATTACHMENT}")
         run_info = bag.metadata().get(RUN_METADATA, {})
+        scans = read_scans(bag, "/scan", run_info.get("base_frame", "base_link"))
     stamps_arr = np.asarray(stamps, dtype=np.int64)
     order = np.argsort(stamps_arr, kind="stable")
     rows_arr = np.asarray(rows, dtype=float).reshape(-1, 4)[order]
@@ -140,4 +298,4 @@ def read_results(path: str | Path, with_beliefs: bool = True) -> LocalizationRun
     name = file_stem(path)
     ground_truth = gt.track("map", "base_link") if gt is not None and gt.stamps else None
     return LocalizationRun(name, est, ground_truth, line_map, beliefs,
-                           RunInfo.from_metadata(run_info))
+                           RunInfo.from_metadata(run_info), scans)

@@ -165,3 +165,30 @@ def read_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
                                           alpha=alpha)
     o = (float(origin[0]), float(origin[1]), float(origin[2]) if len(origin) == 3 else 0.0)
     return RosMap(occupied, free, float(res), o)
+
+
+# ----------------------------------------------------------------------------- writing
+def write_ros_map(yaml_path: str | os.PathLike[str], occupied: np.ndarray,
+                  origin: tuple[float, float], resolution: float) -> Path:
+    """Write a ``map_server`` map: ``yaml_path`` and a PGM beside it (same stem), atomically.
+
+    ``occupied`` bool (rows, cols) with row 0 at the bottom (``origin`` y, as
+    :meth:`LineMap.rasterise` gives it); occupied cells are written black (0), the others
+    free (254), mode ``trinary``, thresholds as ``map_saver`` writes them. ``origin`` (x, y)
+    [m] is the lower-left corner, ``resolution`` [m/cell]. Returns the PGM's path.
+    """
+    from .atomic import atomic_path
+
+    yaml_path = Path(yaml_path)
+    pgm = yaml_path.with_suffix(".pgm")
+    rows, cols = occupied.shape
+    pixels = np.where(np.asarray(occupied)[::-1], 0, 254).astype(np.uint8)  # top row first
+    with atomic_path(pgm) as tmp:
+        tmp.write_bytes(f"P5\n# fuzzyseg export map\n{cols} {rows}\n255\n".encode()
+                        + pixels.tobytes())
+    text = (f"image: {pgm.name}\nmode: trinary\nresolution: {resolution:g}\n"
+            f"origin: [{origin[0]:.6f}, {origin[1]:.6f}, 0.0]\nnegate: 0\n"
+            "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
+    with atomic_path(yaml_path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return pgm

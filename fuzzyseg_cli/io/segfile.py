@@ -44,21 +44,37 @@ def _segment_array(stamp: int, segs: FuzzySegments) -> object:
 
 
 def _markers(stamp: int, parts: dict[str, FuzzySegments]) -> object:
+    """A DELETEALL, then per sensor the segments (``fuzzy_segments/<sensor>``) and their
+    fuzzy widths (``fuzzy_segments/<sensor>/width``: two thin lines beside each segment at
+    the support of its distance trapezoid, ρ + t_rho[0] and ρ + t_rho[3])."""
     header = header_msg(stamp, "base_link")
     markers = [new("visualization_msgs/msg/Marker", header=header, action=3)]  # DELETEALL
+
+    def line_list(ns: str, points: list, rgba: tuple, width: float) -> object:
+        r, g, b, a = rgba
+        return new("visualization_msgs/msg/Marker", header=header, ns=ns, id=0, type=5,
+                   action=0, pose=pose_msg(0.0, 0.0, 0.0),  # LINE_LIST, ADD
+                   scale=new("geometry_msgs/msg/Vector3", x=width),
+                   color=new("std_msgs/msg/ColorRGBA", r=r, g=g, b=b, a=a), points=points)
+
+    def point(p: np.ndarray) -> object:
+        return new("geometry_msgs/msg/Point", x=float(p[0]), y=float(p[1]))
+
     for name, segs in parts.items():
         if segs is None or len(segs) == 0:
             continue
-        points = []
+        points = [point(p) for i in range(len(segs)) for p in (segs.start[i], segs.end[i])]
+        markers.append(line_list(f"fuzzy_segments/{name}", points, MARKER_COLOURS[name],
+                                 MARKER_WIDTH))
+        normals = np.column_stack([np.cos(segs.theta), np.sin(segs.theta)])
+        band = []
         for i in range(len(segs)):
-            for p in (segs.start[i], segs.end[i]):
-                points.append(new("geometry_msgs/msg/Point", x=float(p[0]), y=float(p[1])))
-        r, g, b, a = MARKER_COLOURS[name]
-        markers.append(new(
-            "visualization_msgs/msg/Marker", header=header, ns=f"fuzzy_segments/{name}", id=0,
-            type=5, action=0, pose=pose_msg(0.0, 0.0, 0.0),  # LINE_LIST, ADD
-            scale=new("geometry_msgs/msg/Vector3", x=MARKER_WIDTH),
-            color=new("std_msgs/msg/ColorRGBA", r=r, g=g, b=b, a=a), points=points))
+            for off in (segs.t_rho[i, 0], segs.t_rho[i, 3]):
+                band += [point(segs.start[i] + off * normals[i]),
+                         point(segs.end[i] + off * normals[i])]
+        r, g, b, _ = MARKER_COLOURS[name]
+        markers.append(line_list(f"fuzzy_segments/{name}/width", band, (r, g, b, 0.4),
+                                 MARKER_WIDTH / 3))
     return new(MARKER_ARRAY, markers=markers)
 
 

@@ -64,7 +64,7 @@ def plot_segment_map(m: LineMap, path: str | os.PathLike[str],
         handles.append(Line2D([], [], color="0.6", lw=0.8, label="reference map"))
     laser = m.materials == "wall"
     for mask, colour, label in ((laser, LASER_COLOUR, "laser-backed (wall)"),
-                                (~laser, SONAR_COLOUR, "sonar only (glass)")):
+                                (~laser, SONAR_COLOUR, "sonar only (glass or dark)")):
         if not np.any(mask):
             continue
         sub = m.select(mask)

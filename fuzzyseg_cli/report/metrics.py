@@ -35,11 +35,12 @@ from ..io.atomic import atomic_path
 from ..io.files import read_text
 from ..linemap import LineMap
 from ..records import LaserScans, LocalizationRun, PoseTrack
+from ..sim.route import distance_to_segments  # the one point-to-segment distance
 
 TWO_PI = 2.0 * math.pi
 RUN_KEYS = ("name", "converged", "convergence_time_s", "position_error_m", "heading_error_deg",
-            "box_containment", "ate_rmse_m", "rpe_trans_rmse_m", "rpe_rot_rmse_deg", "cycles",
-            "cpu_s", "log_duration_s", "realtime_factor")
+            "box_containment", "ate_rmse_m", "rpe_trans_rmse_m", "rpe_rot_rmse_deg", "rpe_pairs",
+            "scan_fit", "cycles", "cpu_s", "log_duration_s", "realtime_factor")
 STAT_KEYS = ("max", "mean", "rmse", "p95")
 RPE_DELTA_S = 1.0  # s, the pair spacing of the run record's RPE
 
@@ -57,56 +58,65 @@ def scan_points(scans: LaserScans, i: int, pose: np.ndarray) -> np.ndarray:
 
 
 SCAN_FIT_NEAR_M = 0.10  # m, a return this close to a map segment "fits" (within_10cm)
-_SCAN_FIT_CHUNK = 1 << 20  # point-segment pairs computed at a time
 
 
-def distance_to_segments(points: np.ndarray, starts: np.ndarray, ends: np.ndarray
-                         ) -> np.ndarray:
-    """Distance [m] from each of ``points`` (K, 2) to the nearest segment ``starts[i] →
-    ends[i]`` (S, 2), all in one frame -> (K,); ``inf`` when there is no segment."""
-    p = np.asarray(points, dtype=float).reshape(-1, 2)
-    a = np.asarray(starts, dtype=float).reshape(-1, 2)
-    d = np.asarray(ends, dtype=float).reshape(-1, 2) - a
-    out = np.full(len(p), np.inf)
-    if len(a) == 0 or len(p) == 0:
-        return out
-    dd = np.maximum((d * d).sum(axis=1), 1e-18)
-    step = max(1, _SCAN_FIT_CHUNK // len(a))
-    for k in range(0, len(p), step):
-        q = p[k:k + step, None, :] - a[None, :, :]  # (k, S, 2)
-        t = np.clip((q * d[None]).sum(axis=2) / dd[None], 0.0, 1.0)
-        r = q - t[..., None] * d[None]
-        out[k:k + step] = np.sqrt((r * r).sum(axis=2).min(axis=1))
-    return out
+def scan_fit_points(scans: LaserScans | None, stamps_ns: np.ndarray, poses: np.ndarray,
+                    converged: np.ndarray, line_map: LineMap | None) -> dict | None:
+    """The scan fit's raw material, a score without ground truth: every valid return
+    (:func:`scan_points`) of every scan from the first converged estimate to the last one,
+    in ``map`` through the estimate (interpolated to the scan's stamp) ⊕ the laser mount,
+    and its distance [m] to the nearest segment of ``line_map``.
+
+    Returns ``{"points" (K, 2), "distances" (K,), "scan_t_ns" (M,), "scan_median_m" (M,)}``
+    (M scans with at least one return), or ``None`` without scans, map, convergence or
+    returns.
+    """
+    conv = np.flatnonzero(np.asarray(converged, dtype=bool))
+    if scans is None or len(scans) == 0 or line_map is None or len(line_map) == 0 or not len(conv):
+        return None
+    st = np.asarray(stamps_ns, dtype=np.int64)[conv[0]:]
+    ps = np.asarray(poses, dtype=float).reshape(-1, 3)[conv[0]:]
+    scan_st = np.asarray(scans.stamps_ns, dtype=np.int64)
+    pick = np.flatnonzero((scan_st >= st[0]) & (scan_st <= st[-1]))
+    at, _, _ = interpolate_track(st, ps, scan_st[pick])
+    pts, dist, t_ns, med = [], [], [], []
+    for i, pose in zip(pick, at, strict=True):
+        p = scan_points(scans, int(i), pose) if np.isfinite(pose).all() else np.zeros((0, 2))
+        if not len(p):
+            continue
+        d = distance_to_segments(p, line_map.starts, line_map.ends)
+        pts.append(p)
+        dist.append(d)
+        t_ns.append(int(scan_st[i]))
+        med.append(float(np.median(d)))
+    if not pts:
+        return None
+    return {"points": np.concatenate(pts), "distances": np.concatenate(dist),
+            "scan_t_ns": np.asarray(t_ns, dtype=np.int64), "scan_median_m": np.asarray(med)}
 
 
 def scan_fit(scans: LaserScans | None, stamps_ns: np.ndarray, poses: np.ndarray,
              converged: np.ndarray, line_map: LineMap | None) -> dict:
-    """How well the scans fit the map through the estimates: a score without ground truth.
+    """How well the scans fit the map through the estimates (:func:`scan_fit_points`):
+    ``median_m``, ``p90_m`` [m] of the distances, ``within_10cm`` (share within
+    :data:`SCAN_FIT_NEAR_M`) and ``scans`` (scored); values ``None`` (``scans`` 0) when
+    there is nothing to score."""
+    fit = scan_fit_points(scans, stamps_ns, poses, converged, line_map)
+    if fit is None:
+        return {"median_m": None, "p90_m": None, "within_10cm": None, "scans": 0}
+    d = fit["distances"]
+    return {"median_m": float(np.median(d)), "p90_m": float(np.percentile(d, 90)),
+            "within_10cm": float(np.mean(d <= SCAN_FIT_NEAR_M)),
+            "scans": int(len(fit["scan_t_ns"]))}
 
-    Every scan whose stamp is an estimate's stamp (one cycle per scan), from the first
-    converged estimate to the end, has its valid returns (:func:`scan_points`) projected
-    through that estimate and the laser mount into ``map``; each point's distance to the
-    nearest segment of ``line_map`` is taken. Returns ``median_m``, ``p90_m`` [m],
-    ``within_10cm`` (share of points within :data:`SCAN_FIT_NEAR_M`) and ``scans`` (used);
-    values ``None`` (``scans`` 0) without scans, map or convergence.
-    """
-    empty = {"median_m": None, "p90_m": None, "within_10cm": None, "scans": 0}
-    conv = np.flatnonzero(np.asarray(converged, dtype=bool))
-    if scans is None or len(scans) == 0 or line_map is None or len(line_map) == 0 or not len(conv):
-        return empty
-    st = np.asarray(stamps_ns, dtype=np.int64)[conv[0]:]
-    ps = np.asarray(poses, dtype=float).reshape(-1, 3)[conv[0]:]
-    scan_st = np.asarray(scans.stamps_ns, dtype=np.int64)
-    j = np.clip(np.searchsorted(scan_st, st), 0, len(scan_st) - 1)
-    use = (scan_st[j] == st) & np.isfinite(ps).all(axis=1)
-    pts = [scan_points(scans, int(jj), pose) for jj, pose in zip(j[use], ps[use], strict=True)]
-    pts = np.vstack(pts) if pts else np.zeros((0, 2))
-    if len(pts) == 0:
-        return {**empty, "scans": int(use.sum())}
-    dist = distance_to_segments(pts, line_map.starts, line_map.ends)
-    return {"median_m": float(np.median(dist)), "p90_m": float(np.percentile(dist, 90)),
-            "within_10cm": float(np.mean(dist <= SCAN_FIT_NEAR_M)), "scans": int(use.sum())}
+
+def run_scan_fit(run: LocalizationRun) -> dict | None:
+    """The run record's ``scan_fit`` (docs/formats.md "Reports"): :func:`scan_fit` of the
+    scans the results carry, ``None`` when there is nothing to score (no ``/scan`` in the
+    results, no map, never converged)."""
+    est = run.estimates
+    fit = scan_fit(run.scans, est.stamps_ns, est.poses, est.converged, run.line_map)
+    return None if fit["median_m"] is None else fit
 
 
 def interpolate_poses(track: PoseTrack, stamps_ns: np.ndarray) -> np.ndarray:
@@ -319,6 +329,7 @@ def run_metrics(run: LocalizationRun, log_duration_s: float | None = None) -> di
     pos_stats = dict.fromkeys(STAT_KEYS)
     head_stats = dict.fromkeys(STAT_KEYS)
     containment = ate_rmse = rpe_t = rpe_r = None
+    rpe_pairs = 0
     if first is not None:
         sel = np.zeros(n, dtype=bool)
         sel[first:] = True
@@ -330,7 +341,7 @@ def run_metrics(run: LocalizationRun, log_duration_s: float | None = None) -> di
             poses = np.asarray(est.poses, dtype=float).reshape(-1, 3)
             ate_rmse = ate(poses[sel], err["truth"][sel])["rmse_m"]
             r = rpe(poses[first:], err["truth"][first:], est.stamps_ns[first:], RPE_DELTA_S)
-            rpe_t, rpe_r = r["trans_rmse_m"], r["rot_rmse_deg"]
+            rpe_t, rpe_r, rpe_pairs = r["trans_rmse_m"], r["rot_rmse_deg"], r["pairs"]
     cycles = _finite(run.run_info.cycles)
     cpu_s = _finite(run.run_info.cpu_s)
     duration = _log_duration(run, log_duration_s)
@@ -345,6 +356,8 @@ def run_metrics(run: LocalizationRun, log_duration_s: float | None = None) -> di
         "ate_rmse_m": _clean(ate_rmse),
         "rpe_trans_rmse_m": _clean(rpe_t),
         "rpe_rot_rmse_deg": _clean(rpe_r),
+        "rpe_pairs": int(rpe_pairs),
+        "scan_fit": run_scan_fit(run),
         "cycles": int(cycles) if cycles is not None else n,
         "cpu_s": cpu_s,
         "log_duration_s": _clean(duration),
@@ -352,15 +365,21 @@ def run_metrics(run: LocalizationRun, log_duration_s: float | None = None) -> di
     }
 
 
-def track_metrics(name: str, track: PoseTrack, truth: PoseTrack) -> dict:
+def track_metrics(name: str, track: PoseTrack, truth: PoseTrack,
+                  window_ns: tuple[int, int] | None = None) -> dict:
     """The run record's keys for an external trajectory (e.g. a TUM file) against ``truth``.
 
-    Every pose of ``track`` inside the truth's time span counts (there is no convergence
-    flag or box, so ``converged``, ``convergence_time_s``, ``box_containment``, ``cpu_s`` and
-    ``realtime_factor`` are ``None``); ``log_duration_s`` is the track's span.
+    Every pose of ``track`` inside the truth's time span and inside ``window_ns`` (first,
+    last stamp [ns]; the report passes the first run's evaluated window, so that both are
+    scored over the same time) counts. There is no convergence flag or box, so
+    ``converged``, ``convergence_time_s``, ``box_containment``, ``scan_fit``, ``cpu_s`` and
+    ``realtime_factor`` are ``None``; ``log_duration_s`` is the scored poses' span.
     """
     stamps = np.asarray(track.stamps_ns, dtype=np.int64)
     poses = np.asarray(track.poses, dtype=float).reshape(-1, 3)
+    if window_ns is not None:
+        inside = (stamps >= window_ns[0]) & (stamps <= window_ns[1])
+        stamps, poses = stamps[inside], poses[inside]
     ref = interpolate_poses(truth, stamps)
     ok = np.isfinite(ref).all(axis=1) & np.isfinite(poses).all(axis=1)
     pos = np.hypot(poses[:, 0] - ref[:, 0], poses[:, 1] - ref[:, 1])
@@ -372,8 +391,8 @@ def track_metrics(name: str, track: PoseTrack, truth: PoseTrack) -> dict:
         "box_containment": None,
         "ate_rmse_m": _clean(ate(poses[ok], ref[ok])["rmse_m"]) if ok.any() else None,
         "rpe_trans_rmse_m": _clean(r["trans_rmse_m"]),
-        "rpe_rot_rmse_deg": _clean(r["rot_rmse_deg"]),
-        "cycles": int(len(stamps)), "cpu_s": None,
+        "rpe_rot_rmse_deg": _clean(r["rot_rmse_deg"]), "rpe_pairs": int(r["pairs"]),
+        "scan_fit": None, "cycles": int(len(stamps)), "cpu_s": None,
         "log_duration_s": float(stamps[-1] - stamps[0]) / 1e9 if len(stamps) else None,
         "realtime_factor": None,
     }

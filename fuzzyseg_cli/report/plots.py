@@ -20,7 +20,7 @@ from matplotlib.patches import Patch, Rectangle
 from ..io.atomic import atomic_path
 from ..linemap import LineMap
 from ..records import LocalizationRun, PoseTrack
-from .metrics import run_errors
+from .metrics import SCAN_FIT_NEAR_M, interpolate_poses, log_start_ns, run_errors
 
 DPI = 150
 MATERIAL_STYLE = {  # colour, line width [pt], legend label
@@ -67,29 +67,38 @@ def _box_indices(first: int, n: int) -> np.ndarray:
     return np.arange(first, n, step)
 
 
-def _limits(runs: list[LocalizationRun], compare: dict[str, PoseTrack] | None
+def _limits(run: LocalizationRun, compare: dict[str, PoseTrack] | None
             ) -> tuple[float, float, float, float] | None:
-    """Axis limits (xmin, xmax, ymin, ymax) [m] covering maps, truths, converged estimates."""
+    """Axis limits (xmin, xmax, ymin, ymax) [m] of one panel: zoomed to the run's path (its
+    ground truth, its converged estimates, the compared trajectories) with a margin of
+    15 % of the path's extent (at least 1.5 m) and kept inside the map's bounds; the whole
+    map when there is no path."""
     pts = []
-    for run in runs:
-        if run.line_map is not None and len(run.line_map):
-            pts += [run.line_map.starts, run.line_map.ends]
-        if run.ground_truth is not None and len(run.ground_truth):
-            pts.append(np.asarray(run.ground_truth.poses, dtype=float)[:, :2])
-        conv = np.asarray(run.estimates.converged, dtype=bool)
-        if conv.any():
-            first = int(np.argmax(conv))
-            pts.append(np.asarray(run.estimates.poses, dtype=float)[first:, :2])
+    if run.ground_truth is not None and len(run.ground_truth):
+        pts.append(np.asarray(run.ground_truth.poses, dtype=float)[:, :2])
+    conv = np.asarray(run.estimates.converged, dtype=bool)
+    if conv.any():
+        pts.append(np.asarray(run.estimates.poses, dtype=float)[conv, :2])
     for track in (compare or {}).values():
         pts.append(np.asarray(track.poses, dtype=float)[:, :2])
     pts = [p[np.isfinite(p).all(axis=1)] for p in pts]
     pts = [p for p in pts if len(p)]
+    has_map = run.line_map is not None and len(run.line_map) > 0
     if not pts:
-        return None
+        if not has_map:
+            return None
+        x0, y0, x1, y1 = run.line_map.bounds()
+        m = 0.04 * max(x1 - x0, y1 - y0, 1.0)
+        return x0 - m, x1 + m, y0 - m, y1 + m
     allp = np.vstack(pts)
     lo, hi = allp.min(axis=0), allp.max(axis=0)
-    margin = 0.04 * max(float((hi - lo).max()), 1.0)
-    return lo[0] - margin, hi[0] + margin, lo[1] - margin, hi[1] + margin
+    margin = max(0.15 * float((hi - lo).max()), 1.5)
+    lo, hi = lo - margin, hi + margin
+    if has_map:
+        x0, y0, x1, y1 = run.line_map.bounds(0.5)
+        lo = np.maximum(lo, [x0, y0])
+        hi = np.minimum(hi, [x1, y1])
+    return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
 
 
 def _draw_run(ax, run: LocalizationRun, compare: dict[str, PoseTrack] | None,
@@ -127,17 +136,18 @@ def _draw_run(ax, run: LocalizationRun, compare: dict[str, PoseTrack] | None,
     if first is not None:
         for i in _box_indices(first, n):
             bx, by = est.box_x[i], est.box_y[i]
-            if np.isfinite(bx).all() and np.isfinite(by).all():
+            if est.converged[i] and np.isfinite(bx).all() and np.isfinite(by).all():
                 ax.add_patch(Rectangle((bx[0], by[0]), bx[1] - bx[0], by[1] - by[0], fill=False,
-                                       ec=BOX_COLOR, lw=0.8, alpha=0.9, zorder=5))
+                                       ec=BOX_COLOR, lw=0.8, alpha=0.9, zorder=3.5))
         sc = ax.scatter(poses[first:, 0], poses[first:, 1], c=est.reliability[first:], s=9,
                         cmap=RELIABILITY_CMAP, norm=Normalize(0.0, 1.0), lw=0, zorder=5)
         ax.plot(poses[first, 0], poses[first, 1], marker="*", ms=14, color="gold", mec="black",
                 zorder=8, ls="")
-        handles += [Line2D([], [], ls="", marker="o", ms=4, color="#3b528b",
+        swatch = sc.cmap(sc.norm(float(np.median(est.reliability[first:]))))
+        handles += [Line2D([], [], ls="", marker="o", ms=4, color=swatch,
                            label="estimate (colour = reliability)"),
                     Rectangle((0, 0), 1, 1, fill=False, ec=BOX_COLOR, lw=0.8,
-                              label="uncertainty box (x, y)"),
+                              label="uncertainty box (x, y), converged cycles"),
                     Line2D([], [], ls="", marker="*", ms=11, color="gold", mec="black",
                            label="first converged estimate")]
         ax.set_title(f"{run.name}: converged at {err['convergence_time_s']:.1f} s")
@@ -168,17 +178,17 @@ def plot_trajectory(runs: list[LocalizationRun], path: str | os.PathLike[str],
     n = len(runs)
     cols = 1 if n == 1 else 2
     rows = math.ceil(n / cols)
-    limits = _limits(runs, compare)
-    aspect = 0.75
-    if limits is not None:
-        aspect = min(3.0, max(0.3, (limits[3] - limits[2]) / max(limits[1] - limits[0], 1e-6)))
+    panel_limits = [_limits(run, compare) for run in runs]
+    aspects = [min(3.0, max(0.3, (lim[3] - lim[2]) / max(lim[1] - lim[0], 1e-6)))
+               for lim in panel_limits if lim is not None]
+    aspect = max(aspects) if aspects else 0.75
     panel_w = 7.0 if aspect <= 1.2 else max(3.0, 8.5 / aspect)  # in; tall maps stay ≤ 8.5 in
     fig = Figure(figsize=(panel_w * cols + 3.0, panel_w * aspect * rows + 1.4),
                  layout="constrained")
     axes = [fig.add_subplot(rows, cols, k + 1) for k in range(n)]
     by_label: dict[str, object] = {}
     scatter = None
-    for ax, run in zip(axes, runs, strict=True):
+    for ax, run, limits in zip(axes, runs, panel_limits, strict=True):
         handles, sc = _draw_run(ax, run, compare, limits)
         scatter = scatter or sc
         for h in handles:
@@ -191,18 +201,71 @@ def plot_trajectory(runs: list[LocalizationRun], path: str | os.PathLike[str],
     _save(fig, path)
 
 
-def plot_errors(runs: list[LocalizationRun], path: str | os.PathLike[str]) -> None:
-    """Position error [m] and heading error [°] over time [s from log start] (PNG).
+def _plot_reliability(ax, runs: list[LocalizationRun]) -> None:
+    """Reliability (0–1) of each run's estimate over time, its convergence dashed."""
+    for k, run in enumerate(runs):
+        c = RUN_COLORS[k % len(RUN_COLORS)]
+        err = run_errors(run)
+        ax.plot(err["t_s"], run.estimates.reliability, color=c, lw=1.1, label=run.name)
+        if err["convergence_time_s"] is not None:
+            ax.axvline(err["convergence_time_s"], color=c, ls="--", lw=1.0)
+    ax.set_ylim(0.0, 1.05)
+    ax.set_ylabel("reliability")
+    ax.grid(True, lw=0.3, alpha=0.5)
+    if len(runs) > 1:
+        ax.legend(loc="lower right", fontsize=8, framealpha=0.9)
+
+
+def _compare_errors(runs: list[LocalizationRun], compare: dict[str, PoseTrack] | None
+                    ) -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
+    """(name, t [s], position error [m], heading error [°]) of each compared trajectory
+    against the first run's ground truth, inside the first run's evaluated window."""
+    truth = runs[0].ground_truth
+    err0 = run_errors(runs[0])
+    if not compare or truth is None or not len(truth) or err0["first_converged"] is None:
+        return []
+    est = runs[0].estimates
+    lo, hi = int(est.stamps_ns[err0["first_converged"]]), int(est.stamps_ns[-1])
+    t0 = log_start_ns(runs[0])
+    out = []
+    for name, track in compare.items():
+        st = np.asarray(track.stamps_ns, dtype=np.int64)
+        keep = (st >= lo) & (st <= hi)
+        st, poses = st[keep], np.asarray(track.poses, dtype=float).reshape(-1, 3)[keep]
+        ref = interpolate_poses(truth, st)
+        pos = np.hypot(*(poses[:, :2] - ref[:, :2]).T)
+        head = np.degrees(np.abs((poses[:, 2] - ref[:, 2] + math.pi) % (2 * math.pi) - math.pi))
+        out.append((name, (st - t0) / 1e9, pos, head))
+    return out
+
+
+def plot_errors(runs: list[LocalizationRun], path: str | os.PathLike[str],
+                compare: dict[str, PoseTrack] | None = None) -> None:
+    """Position error [m], heading error [°] and reliability over time [s from log start].
 
     Like the paper's Figs. 8b–c. Each run has its colour; the part before its convergence
     is drawn faint over a light band, convergence is a dashed vertical line with its time,
     and cycles whose uncertainty box misses the true pose are marked with red crosses.
+    ``compare`` trajectories are drawn dashed, over the first run's evaluated window. Without
+    ground truth the figure is the reliability panel alone.
     """
     runs = list(runs)
     if not runs:
         raise ValueError("plot_errors: no runs")
-    fig = Figure(figsize=(10.0, 6.5), layout="constrained")
-    ax_p, ax_h = fig.subplots(2, 1, sharex=True)
+    if not any(r.ground_truth is not None and len(r.ground_truth) for r in runs):
+        fig = Figure(figsize=(10.0, 3.6), layout="constrained")
+        ax = fig.subplots(1, 1)
+        _plot_reliability(ax, runs)
+        ax.set_xlabel("time [s from log start]")
+        ax.set_xlim(left=0.0)
+        fig.suptitle("Reliability of the estimate (no ground truth: no errors to plot)"
+                     if len(runs) > 1 else f"Reliability of the estimate: {runs[0].name} "
+                     "(no ground truth: no errors to plot)")
+        _save(fig, path)
+        return
+    fig = Figure(figsize=(10.0, 8.5), layout="constrained")
+    ax_p, ax_h, ax_r = fig.subplots(3, 1, sharex=True, height_ratios=(1.0, 1.0, 0.6))
+    _plot_reliability(ax_r, runs)
     any_truth = False
     any_miss = False
     t_end = 0.0
@@ -248,6 +311,14 @@ def plot_errors(runs: list[LocalizationRun], path: str | os.PathLike[str]) -> No
                 for ax, e in ((ax_p, pos), (ax_h, head)):
                     ax.plot(t[miss], e[miss], ls="", marker="x", ms=5, mew=1.0, color="red",
                             zorder=5)
+    for k, (name, t, pos, head) in enumerate(_compare_errors(runs, compare)):
+        c = COMPARE_COLORS[k % len(COMPARE_COLORS)]
+        for ax, e in ((ax_p, pos), (ax_h, head)):
+            ax.plot(t, e, color=c, lw=1.1, ls="--", label=f"{name} (compared)")
+        if len(t):
+            t_end = max(t_end, float(t[-1]))
+            top["p"] = max(top["p"], float(np.nanmax(np.r_[pos, 0.0])))
+            top["h"] = max(top["h"], float(np.nanmax(np.r_[head, 0.0])))
     if any_truth and not any(top[k] > 0.0 for k in top):
         ax_p.text(0.5, 0.5, "never converged: these errors are not counted",
                   transform=ax_p.transAxes, ha="center", va="center", fontsize=12, color="0.25",
@@ -258,14 +329,14 @@ def plot_errors(runs: list[LocalizationRun], path: str | os.PathLike[str]) -> No
                     transform=ax.transAxes, ha="center", va="center", fontsize=11, color="0.3")
     ax_p.set_ylabel("position error [m]")
     ax_h.set_ylabel("heading error [°]")
-    ax_h.set_xlabel("time [s from log start]")
+    ax_r.set_xlabel("time [s from log start]")
     # Scale to the errors that count (after convergence); the faint earlier part may clip.
     for ax, key in ((ax_p, "p"), (ax_h, "h")):
         if top[key] > 0.0:
             ax.set_ylim(0.0, top[key] * 1.3)
         else:
             ax.set_ylim(bottom=0.0)
-    for ax in (ax_p, ax_h):
+    for ax in (ax_p, ax_h, ax_r):
         ax.set_xlim(0.0, max(t_end, 1e-3))
         ax.grid(True, lw=0.3, alpha=0.5)
     if any_truth:
@@ -278,4 +349,53 @@ def plot_errors(runs: list[LocalizationRun], path: str | os.PathLike[str]) -> No
         ax_p.legend(handles, labels, loc="upper right", fontsize=8, framealpha=0.9)
     title = "Localization error" if len(runs) > 1 else f"Localization error: {runs[0].name}"
     fig.suptitle(title)
+    _save(fig, path)
+
+
+def plot_scan_fit(runs: list[LocalizationRun], fits: list[dict | None],
+                  path: str | os.PathLike[str]) -> None:
+    """The scan fit (:func:`metrics.scan_fit_points`), one row per run that has one: the
+    scan points after convergence on the map, coloured by their distance to the nearest
+    segment (clipped at 0.5 m), with the estimated path; and each scan's median distance
+    over time, with the 10 cm line."""
+    rows = [(run, fit) for run, fit in zip(runs, fits, strict=True) if fit is not None]
+    if not rows:
+        raise ValueError("plot_scan_fit: no run has a scan fit")
+    fig = Figure(figsize=(13.0, 5.2 * len(rows)), layout="constrained")
+    axes = fig.subplots(len(rows), 2, squeeze=False, width_ratios=(1.25, 1.0))
+    for (ax_m, ax_t), (run, fit) in zip(axes, rows, strict=True):
+        _draw_map(ax_m, run.line_map)
+        pts, d = fit["points"], fit["distances"]
+        step = max(1, len(pts) // 60_000)  # at most ~60k points drawn
+        sc = ax_m.scatter(pts[::step, 0], pts[::step, 1], c=np.minimum(d[::step], 0.5), s=1.2,
+                          cmap="plasma", norm=Normalize(0.0, 0.5), lw=0, zorder=3)
+        est = run.estimates
+        first = int(np.argmax(est.converged))
+        ax_m.plot(est.poses[first:, 0], est.poses[first:, 1], color="#1f77b4", lw=1.2,
+                  zorder=4, label="estimate after convergence")
+        lo = np.minimum(pts.min(axis=0), est.poses[first:, :2].min(axis=0))
+        hi = np.maximum(pts.max(axis=0), est.poses[first:, :2].max(axis=0))
+        pad = 0.05 * max(float((hi - lo).max()), 1.0)
+        ax_m.set_xlim(lo[0] - pad, hi[0] + pad)
+        ax_m.set_ylim(lo[1] - pad, hi[1] + pad)
+        ax_m.set_aspect("equal", adjustable="box")
+        ax_m.set_xlabel("x [m]")
+        ax_m.set_ylabel("y [m]")
+        ax_m.grid(True, lw=0.3, alpha=0.5)
+        ax_m.legend(loc="upper right", fontsize=8, framealpha=0.9)
+        ax_m.set_title(f"{run.name}: scan points after convergence")
+        fig.colorbar(sc, ax=ax_m, shrink=0.8, label="distance to nearest map segment [m] "
+                     "(≥ 0.5 shown as 0.5)")
+        t = (fit["scan_t_ns"] - log_start_ns(run)) / 1e9
+        ax_t.plot(t, fit["scan_median_m"], color="#1f77b4", lw=1.1, marker=".", ms=3,
+                  label="median distance of each scan")
+        ax_t.axhline(SCAN_FIT_NEAR_M, color="0.4", ls=":", lw=1.0,
+                     label=f"{100 * SCAN_FIT_NEAR_M:.0f} cm")
+        ax_t.set_ylim(0.0, max(0.2, float(np.max(fit["scan_median_m"])) * 1.15))
+        ax_t.set_xlabel("time [s from log start]")
+        ax_t.set_ylabel("per-scan median distance [m]")
+        ax_t.grid(True, lw=0.3, alpha=0.5)
+        ax_t.legend(loc="upper right", fontsize=8, framealpha=0.9)
+        ax_t.set_title(f"median {np.median(d):.3f} m, {100 * np.mean(d <= SCAN_FIT_NEAR_M):.1f} % "
+                       "within 10 cm")
     _save(fig, path)

@@ -19,8 +19,8 @@ from ..errors import FuzzysegError
 from ..io.atomic import write_text_atomic
 from ..records import LocalizationRun, PoseTrack
 from .many import MAX_PANELS, plot_runs, render_many, summary_table
-from .metrics import RPE_DELTA_S, run_metrics, track_metrics
-from .plots import plot_errors, plot_trajectory
+from .metrics import RPE_DELTA_S, run_errors, run_metrics, scan_fit_points, track_metrics
+from .plots import plot_errors, plot_scan_fit, plot_trajectory
 
 # (label with unit, key, sub-key, format); None formats as "—".
 ROWS = (
@@ -38,11 +38,21 @@ ROWS = (
     ("ATE RMSE, unaligned [m]", "ate_rmse_m", None, "{:.3f}"),
     (f"RPE translation RMSE, Δt = {RPE_DELTA_S:g} s [m]", "rpe_trans_rmse_m", None, "{:.3f}"),
     (f"RPE rotation RMSE, Δt = {RPE_DELTA_S:g} s [°]", "rpe_rot_rmse_deg", None, "{:.2f}"),
+    ("RPE pairs", "rpe_pairs", None, "{:d}"),
+    ("scan fit: median distance to the map [m]", "scan_fit", "median_m", "{:.3f}"),
+    ("scan fit: p90 distance to the map [m]", "scan_fit", "p90_m", "{:.3f}"),
+    ("scan fit: points within 10 cm [%]", "scan_fit", "within_10cm", "pct"),
+    ("scan fit: scans scored", "scan_fit", "scans", "{:d}"),
     ("cycles", "cycles", None, "{:d}"),
     ("CPU time [s]", "cpu_s", None, "{:.2f}"),
     ("log duration [s]", "log_duration_s", None, "{:.1f}"),
     ("real-time factor [× real time]", "realtime_factor", None, "{:.1f}"),
 )
+
+
+#: Rows that need ground truth (left out of report.md when no run has any).
+TRUTH_KEYS = ("position_error_m", "heading_error_deg", "box_containment", "ate_rmse_m",
+              "rpe_trans_rmse_m", "rpe_rot_rmse_deg", "rpe_pairs")
 
 
 def _cell(record: dict, key: str, sub: str | None, fmt: str) -> str:
@@ -58,6 +68,10 @@ def _cell(record: dict, key: str, sub: str | None, fmt: str) -> str:
     return fmt.format(value)
 
 
+def _file_safe(text: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in text) or "run"
+
+
 def _md_escape(text: str) -> str:
     return text.replace("|", "\\|")
 
@@ -67,12 +81,17 @@ def _notes(runs: list[LocalizationRun], records: list[dict], compare_records: li
     notes = []
     for run, rec in zip(runs, records, strict=True):
         name = _md_escape(rec["name"])
-        if run.ground_truth is None or len(run.ground_truth) == 0:
-            notes.append(f"**{name}** has no ground truth: errors, box containment, ATE and "
-                         "RPE cannot be computed.")
+        truth = run.ground_truth is not None and len(run.ground_truth) > 0
+        if not truth:
+            fit = rec["scan_fit"]
+            how = ("its accuracy is judged by the scan fit alone" if fit is not None else
+                   "and its results carry no scans (run `fuzzyseg localize` without "
+                   "`--no-inputs`), so nothing measures its accuracy but its reliability")
+            notes.append(f"**{name}** has no ground truth: {how}.")
         if not rec["converged"]:
-            notes.append(f"**{name}** never converged: no estimate was reliable, so no errors "
-                         "are reported for it (the error figure shows its errors faint).")
+            what = "no errors are reported for it (the error figure shows them faint)" if truth \
+                else "there is no scan fit for it"
+            notes.append(f"**{name}** never converged: no estimate was reliable, so {what}.")
         elif rec["box_containment"] is not None and rec["box_containment"] < 1.0:
             pct = 100.0 * (1.0 - rec["box_containment"])
             notes.append(f"**{name}**: the uncertainty box missed the true pose in {pct:.1f} % "
@@ -83,21 +102,51 @@ def _notes(runs: list[LocalizationRun], records: list[dict], compare_records: li
     return notes
 
 
-def render_markdown(records: list[dict], compare_records: list[dict], notes: list[str]) -> str:
-    """``report.md``: one column per run (and per compared trajectory), one row per metric."""
+SCAN_FIT_TEXT = ("The *scan fit* needs no ground truth: every laser return (not max range) "
+                 "of every scan from the first converged cycle on, projected through the "
+                 "estimate and the laser mount, and its distance to the nearest segment of the "
+                 "map used for localization. Furniture, people and anything else not in the "
+                 "map lengthen its tail (p90) without any localization error; the median "
+                 "and the share within 10 cm measure the fit.")
+
+
+def render_markdown(records: list[dict], compare_records: list[dict], notes: list[str],
+                    starts: list[str] | None = None,
+                    trajectories: list[str] | None = None) -> str:
+    """``report.md``: one column per run (and per compared trajectory), one row per metric;
+    rows that need ground truth only when some run has it, scan-fit rows only when some run
+    has a scan fit. ``starts``: how each run's belief started."""
     cols = [_md_escape(r["name"]) for r in records]
     cols += [f"{_md_escape(r['name'])} (compared)" for r in compare_records]
     allrec = list(records) + list(compare_records)
-    lines = ["# Localization report", "",
-             "Errors are against the ground truth, interpolated to each estimate's time, over "
-             "every cycle from the first converged one to the end of the log (a later loss of "
-             "convergence does not hide errors). Times count from the log's start. "
-             "*Box containment* is the share of those cycles whose uncertainty box (x, y and "
-             "heading interval) holds the true pose. ATE is not aligned: the estimates are "
-             "already in the `map` frame. Real-time factor = log duration / CPU time.", "",
-             "| metric | " + " | ".join(cols) + " |",
-             "|---|" + "---:|" * len(cols)]
+    truth = any(r["position_error_m"]["mean"] is not None for r in allrec) or bool(
+        compare_records)
+    fit = any(r.get("scan_fit") is not None for r in records)
+    intro = []
+    if truth:
+        intro.append("Errors are against the ground truth, interpolated to each estimate's "
+                     "time, over every cycle from the first converged one to the end of the "
+                     "log (a later loss of convergence does not hide errors). *Box "
+                     "containment* is the share of those cycles whose uncertainty box (x, y "
+                     "and heading interval) holds the true pose. ATE is not aligned: the "
+                     "estimates are already in the `map` frame.")
+    else:
+        intro.append("No run has ground truth, so there are no errors to report"
+                     + (": the scan fit below measures how well the estimates fit the map."
+                        if fit else "."))
+    if fit:
+        intro.append(SCAN_FIT_TEXT)
+    intro.append("Times count from the log's start. Real-time factor = log duration / CPU "
+                 "time.")
+    lines = ["# Localization report", "", " ".join(intro), ""]
+    if starts:
+        lines += ["Start of the belief: " + "; ".join(
+            f"**{_md_escape(r['name'])}**: {s}" for r, s in zip(records, starts, strict=True))
+            + ".", ""]
+    lines += ["| metric | " + " | ".join(cols) + " |", "|---|" + "---:|" * len(cols)]
     for label, key, sub, fmt in ROWS:
+        if (key in TRUTH_KEYS and not truth) or (key == "scan_fit" and not fit):
+            continue
         lines.append(f"| {label} | " + " | ".join(_cell(r, key, sub, fmt) for r in allrec) + " |")
     lines.append("")
     if compare_records:
@@ -106,15 +155,31 @@ def render_markdown(records: list[dict], compare_records: list[dict], notes: lis
                   "time.", ""]
     if notes:
         lines += ["## Notes", ""] + [f"- {n}" for n in notes] + [""]
+    gt = " ground truth (green)," if truth else ""
     lines += ["## Trajectory", "",
-              "Map (walls black, glass light blue, dark surfaces grey), ground truth (green), "
-              "estimates coloured by reliability after convergence and faint before it, "
-              "uncertainty boxes (orange) at regular intervals.", "",
-              "![trajectory](trajectory.png)", "",
-              "## Errors over time", "",
-              "Position and heading error; the dashed line marks convergence, the shaded part "
-              "before it is not counted, red crosses are cycles whose box missed the true pose.",
-              "", "![errors](errors.png)", ""]
+              f"Map (walls black, glass light blue, dark surfaces grey),{gt} estimates "
+              "coloured by reliability after convergence and faint before it, uncertainty "
+              "boxes (orange) at regular intervals after convergence."
+              + (" One figure per world." if trajectories and len(trajectories) > 1 else ""),
+              ""]
+    for name in trajectories or ["trajectory.png"]:
+        lines += [f"![trajectory]({name})", ""]
+    if truth:
+        lines += ["## Errors over time", "",
+                  "Position and heading error, and the reliability of the estimate; the dashed "
+                  "line marks convergence, the shaded part before it is not counted, red "
+                  "crosses are cycles whose box missed the true pose"
+                  + (", compared trajectories dashed." if compare_records else "."),
+                  "", "![errors](errors.png)", ""]
+    else:
+        lines += ["## Reliability over time", "",
+                  "The reliability of the estimate; the dashed line marks convergence.", "",
+                  "![reliability](errors.png)", ""]
+    if fit:
+        lines += ["## Scan fit", "",
+                  "Left: the scan points after convergence on the map, coloured by their "
+                  "distance to the nearest map segment. Right: each scan's median distance "
+                  "over time.", "", "![scan fit](scan_fit.png)", ""]
     return "\n".join(lines)
 
 
@@ -136,14 +201,34 @@ def make_report(runs: list[LocalizationRun], out_dir: str | os.PathLike[str],
     records = [run_metrics(run) for run in runs]
     truth = runs[0].ground_truth
     compare_records = []
-    if compare and truth is not None and len(truth):
-        compare_records = [track_metrics(name, track, truth) for name, track in compare.items()]
+    first = run_errors(runs[0])["first_converged"]
+    if compare and truth is not None and len(truth) and first is not None:
+        st = runs[0].estimates.stamps_ns
+        window = (int(st[first]), int(st[-1]))  # the first run's evaluated cycles
+        compare_records = [track_metrics(name, track, truth, window)
+                           for name, track in compare.items()]
     metrics = {"runs": records, "compare": compare_records}
     write_text_atomic(out / "metrics.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n")
-    notes = _notes(runs, records, compare_records, compare)
+    worlds: dict[str, list[LocalizationRun]] = {}  # runs in different maps: one figure each
+    for run in runs:
+        key = run.line_map.to_json() if run.line_map is not None else ""
+        worlds.setdefault(key, []).append(run)
+    trajectories = ["trajectory.png"]
     plot_trajectory(runs, out / "trajectory.png", compare)
-    plot_errors(runs, out / "errors.png")
-    text = render_markdown(records, compare_records, notes)
+    if len(worlds) > 1:
+        trajectories = []
+        for group in worlds.values():
+            name = f"trajectory-{_file_safe(group[0].name)}.png"
+            plot_trajectory(group, out / name, compare if group[0] is runs[0] else None)
+            trajectories.append(name)
+    plot_errors(runs, out / "errors.png", compare)
+    fits = [scan_fit_points(r.scans, r.estimates.stamps_ns, r.estimates.poses,
+                            r.estimates.converged, r.line_map) for r in runs]
+    if any(f is not None for f in fits):
+        plot_scan_fit(runs, fits, out / "scan_fit.png")
+    notes = _notes(runs, records, compare_records, compare)
+    starts = [run.run_info.extra.get("start", "total ignorance (uniform belief)") for run in runs]
+    text = render_markdown(records, compare_records, notes, starts, trajectories)
     if len(runs) > 1:
         text += "\n".join(["## Summary over the runs", "", *summary_table(records), ""])
     write_text_atomic(out / "report.md", text)
@@ -161,8 +246,12 @@ def make_many_report(runs: Iterable[LocalizationRun], out_dir: str | os.PathLike
     compare_records: list[dict] = []
     for k, run in enumerate(runs):
         rec = run_metrics(run)
-        if k == 0 and compare and run.ground_truth is not None and len(run.ground_truth):
-            compare_records = [track_metrics(name, track, run.ground_truth)
+        first = run_errors(run)["first_converged"] if k == 0 else None
+        if first is not None and compare and run.ground_truth is not None \
+                and len(run.ground_truth):
+            st = run.estimates.stamps_ns
+            window = (int(st[first]), int(st[-1]))  # the first run's evaluated cycles
+            compare_records = [track_metrics(name, track, run.ground_truth, window)
                                for name, track in compare.items()]
         notes += _notes([run], [rec], [], None)
         records.append(rec)

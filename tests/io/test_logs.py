@@ -121,6 +121,7 @@ def test_log_info_lists_topics_attachments_and_metadata(tmp_path):
                       "/sonar": ("sensor_msgs/msg/Range", 8),
                       "/odom": ("nav_msgs/msg/Odometry", 12),
                       "/ground_truth": ("nav_msgs/msg/Odometry", 12),
+                      "/tf": ("tf2_msgs/msg/TFMessage", 12),
                       "/tf_static": ("tf2_msgs/msg/TFMessage", 1)}
     assert info["start_ns"] == T0 and info["end_ns"] == T0 + 11 * 50_000_000
     assert info["duration_s"] == pytest.approx(0.55)
@@ -167,15 +168,21 @@ def test_segments_round_trip_with_empty_extractions(tmp_path):
     info = {t["topic"]: t["count"] for t in log_info(path)["topics"]}
     assert info == {"/fuzzy_segments/laser": 3, "/fuzzy_segments/sonar": 3,
                     "/fuzzy_segments/markers": 3}
-    # Markers: DELETEALL first, then one LINE_LIST per sensor with 2 points per segment.
+    # Markers: DELETEALL first, then per sensor one LINE_LIST with 2 points per segment and
+    # one with its fuzzy width (2 lines per segment, at the support of t_rho).
     with AnyReader([path]) as reader:
         conn = next(c for c in reader.connections if c.topic == "/fuzzy_segments/markers")
         _, _, raw = next(reader.messages(connections=[conn]))
         markers = reader.deserialize(raw, conn.msgtype).markers
     assert markers[0].action == 3
     assert [(m.ns, m.type, len(m.points)) for m in markers[1:]] == [
-        ("fuzzy_segments/laser", 5, 8), ("fuzzy_segments/sonar", 5, 4)]
-    assert markers[1].color != markers[2].color
+        ("fuzzy_segments/laser", 5, 8), ("fuzzy_segments/laser/width", 5, 16),
+        ("fuzzy_segments/sonar", 5, 4), ("fuzzy_segments/sonar/width", 5, 8)]
+    assert markers[1].color != markers[3].color
+    seg, width = laser[0], markers[2]
+    normal = np.array([np.cos(seg.theta[0]), np.sin(seg.theta[0])])
+    lo = seg.start[0] + seg.t_rho[0, 0] * normal
+    assert (width.points[0].x, width.points[0].y) == pytest.approx(tuple(lo))
 
 
 def small_run():
