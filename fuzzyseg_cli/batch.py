@@ -368,6 +368,15 @@ _CANCEL = None  # the pool's shared cancel flag, in each worker process
 _STARTED = None  # shared flags: job i has started on a worker
 
 
+_IN_JOB = False  # a worker is running a job (its SIGTERM then stops the job first)
+
+
+def _worker_sigterm(signum, frame) -> None:  # noqa: ANN001
+    if not _IN_JOB:
+        os._exit(128 + signal.SIGTERM)
+    raise Terminated
+
+
 def _init_pool_worker(cancel, started, pids) -> None:  # noqa: ANN001
     global _CANCEL, _STARTED
     _CANCEL, _STARTED = cancel, started
@@ -376,12 +385,19 @@ def _init_pool_worker(cancel, started, pids) -> None:  # noqa: ANN001
         if slot is not None:
             pids[slot] = os.getpid()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides; it sets the flag
-    signal.signal(signal.SIGTERM, _raise_interrupt)  # killed directly: clean up, then stop
+    signal.signal(signal.SIGTERM, _worker_sigterm)  # stop: clean up, then end the process
 
 
 def _pool_job(i: int, job: Job) -> Outcome:
+    global _IN_JOB
     _STARTED[i] = 1
-    return run_job(job, _CANCEL.is_set)
+    _IN_JOB = True
+    try:
+        return run_job(job, _CANCEL.is_set)
+    except KeyboardInterrupt:  # SIGTERM: the job has cleaned up; the process must end too,
+        os._exit(128 + signal.SIGTERM)  # or a broken pool would wait for it forever
+    finally:
+        _IN_JOB = False
 
 
 # --- workers of a Dask cluster ----------------------------------------------------------
