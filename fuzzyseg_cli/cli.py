@@ -12,6 +12,7 @@ import os
 import signal
 import sys
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -87,10 +88,36 @@ def topics(f: Callable) -> Callable:
 
 
 def _read_log(path: str, scan_topic: str, odom_topic: str, sonar_topic: str,
-              base_frame: str):  # noqa: ANN202
+              base_frame: str, sensors: tuple[str, ...] = ("laser", "sonar"),
+              salvage: bool = False):  # noqa: ANN202
     from .io.logs import read_log
-    return read_log(path, scan_topic=scan_topic, odom_topic=odom_topic, sonar_topic=sonar_topic,
-                    base_frame=base_frame)
+    # a sensor not used is not read: a million sonar messages cost nothing with --sensors laser
+    return read_log(path, scan_topic=scan_topic if "laser" in sensors else None,
+                    odom_topic=odom_topic,
+                    sonar_topic=sonar_topic if "sonar" in sensors else None,
+                    base_frame=base_frame, salvage=salvage)
+
+
+def _refuse_same(target: Path, *inputs: str | None) -> None:
+    """Refuse an output that is one of the inputs (it would be replaced by the output)."""
+    for item in inputs:
+        if not item or item == "-":
+            continue
+        src = Path(item)
+        try:
+            same = (src.exists() and target.exists() and os.path.samefile(src, target)) \
+                or src.resolve() == target.resolve()
+        except OSError:
+            same = False
+        if same:
+            raise FuzzysegError(f"{target}: the output is the input {item}; "
+                                "choose another --out")
+
+
+def salvage_option(f: Callable) -> Callable:
+    return click.option("--salvage", is_flag=True,
+                        help="Skip MCAP chunks that fail their CRC check (counted and "
+                             "reported) instead of stopping.")(f)
 
 
 # --- the commands -----------------------------------------------------------------------
@@ -165,10 +192,11 @@ def simulate(world: str, duration: float | None, seed: int | None, route: str | 
               help="Output MCAP [logs/<stem>.segments.mcap].")
 @click.option("--sensors", default="laser,sonar", show_default=True, help="Sensors to use.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+@salvage_option
 @topics
 @common
-def segments(log_path: str, out: str | None, sensors: str, as_json: bool, scan_topic: str,
-             odom_topic: str, sonar_topic: str, base_frame: str,
+def segments(log_path: str, out: str | None, sensors: str, as_json: bool, salvage: bool,
+             scan_topic: str, odom_topic: str, sonar_topic: str, base_frame: str,
              config_path: str | None, sets: tuple[str, ...], quiet: bool) -> None:
     """Extract fuzzy segments from laser scans and sonar readings.
 
@@ -187,8 +215,9 @@ def segments(log_path: str, out: str | None, sensors: str, as_json: bool, scan_t
     from .io.segfile import write_segments
     from .segments import segments_from_log
 
-    log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame)
     target = Path(out) if out else LOGS / f"{file_stem(log_path)}.segments.mcap"
+    _refuse_same(target, log_path)
+    log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame, use, salvage)
     progress = Progress("segments", quiet or as_json)
     t0 = time.process_time()
     stamps, laser, sonar = segments_from_log(log, cfg, use, progress=progress)
@@ -227,10 +256,11 @@ def segments(log_path: str, out: str | None, sensors: str, as_json: bool, scan_t
 @click.option("--sensors", default="laser,sonar", show_default=True, help="Sensors to use.")
 @click.option("--out", "-o", type=str, default=None, help="Output line map [logs/<stem>.map.json].")
 @click.option("--plot", type=str, default=None, metavar="MAP.png", help="Also draw the map.")
+@salvage_option
 @topics
 @common
 def map_cmd(log_path: str | None, poses: str, from_grid: str | None, sensors: str,
-            out: str | None, plot: str | None, scan_topic: str, odom_topic: str,
+            out: str | None, plot: str | None, salvage: bool, scan_topic: str, odom_topic: str,
             sonar_topic: str, base_frame: str, config_path: str | None, sets: tuple[str, ...],
             quiet: bool) -> None:
     """Fuse a log's fuzzy segments into a fuzzy segment map (a line map with fuzzy fields).
@@ -251,15 +281,24 @@ def map_cmd(log_path: str | None, poses: str, from_grid: str | None, sensors: st
         from .mapping import load_ros_map
         if log_path:
             raise FuzzysegError("give either LOG or --from-grid, not both")
-        line_map = load_ros_map(from_grid)
         target = Path(out) if out else LOGS / f"{Path(from_grid).stem}.map.json"
+        _refuse_same(target, from_grid)
+        if plot:
+            _refuse_same(Path(plot), from_grid)
+        line_map = load_ros_map(from_grid)
     else:
         if not log_path:
             raise FuzzysegError("missing LOG (or --from-grid MAP.yaml); see fuzzyseg map --help")
         from .fusion import build_global_map
         from .io.results import read_results
 
-        log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame)
+        use = sensor_names(sensors, "--sensors")
+        target = Path(out) if out else LOGS / f"{file_stem(log_path)}.map.json"
+        est_path = poses.split(":", 1)[1] if poses.startswith("estimate:") else None
+        _refuse_same(target, log_path, est_path)
+        if plot:
+            _refuse_same(Path(plot), log_path, est_path)
+        log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame, use, salvage)
         reference = log.line_map
         if poses == "ground_truth":
             if log.ground_truth is None:
@@ -277,10 +316,8 @@ def map_cmd(log_path: str | None, poses: str, from_grid: str | None, sensors: st
             raise FuzzysegError(f"--poses {poses!r}: use ground_truth, odometry or "
                                 "estimate:RES.mcap")
         progress = Progress("map", quiet)
-        line_map = build_global_map(log, track, cfg, sensor_names(sensors, "--sensors"),
-                                    progress=progress)
+        line_map = build_global_map(log, track, cfg, use, progress=progress)
         progress.close()
-        target = Path(out) if out else LOGS / f"{file_stem(log_path)}.map.json"
     save_line_map(line_map, target)
     _say(quiet, f"wrote {target} ({len(line_map)} segments, {line_map.lengths.sum():.1f} m)")
     if plot:
@@ -344,11 +381,15 @@ def _end_batch(result, noun: str = "log") -> None:  # noqa: ANN001
 @click.option("--out-dir", type=str, default=None, metavar="DIR",
               help="With several logs: DIR/<stem>.localized.mcap each [logs].")
 @click.option("--json", "as_json", is_flag=True, help="Print the run summary as JSON.")
+@click.option("--max-memory", "max_memory", type=str, default=None, metavar="SIZE",
+              help="Memory budget of the grid, e.g. 4G or 500M [half of the machine's RAM].")
+@salvage_option
 @batch_options
 @topics
 @common
 def localize(log_paths: tuple[str, ...], map_path: str | None, sensors: str, out: str | None,
-             out_dir: str | None, as_json: bool, n_jobs: int | None, scheduler: str | None,
+             out_dir: str | None, as_json: bool, max_memory: str | None, salvage: bool,
+             n_jobs: int | None, scheduler: str | None,
              force: bool, scan_topic: str, odom_topic: str, sonar_topic: str, base_frame: str,
              config_path: str | None, sets: tuple[str, ...], quiet: bool) -> None:
     """Global localization on the 2½-D fuzzy possibility grid, from total ignorance.
@@ -368,7 +409,11 @@ def localize(log_paths: tuple[str, ...], map_path: str | None, sensors: str, out
     """
     cfg = load_config(config_path, sets)
     use = sensor_names(sensors, "--sensors")
+    if max_memory is not None:
+        cfg.grid = dataclasses.replace(cfg.grid, max_memory=_parse_size(max_memory))
     if len(log_paths) > 1 or out_dir or n_jobs is not None or scheduler:
+        if salvage:
+            raise FuzzysegError("--salvage reads one log at a time; give a single LOG")
         if out:
             raise FuzzysegError("--out names one result; with several logs give --out-dir DIR")
         from .batch import localize_jobs, make_spec
@@ -381,7 +426,9 @@ def localize(log_paths: tuple[str, ...], map_path: str | None, sensors: str, out
     from .io.results import write_results
     from .localize import localize as run_localization
 
-    log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame)
+    target = Path(out) if out else LOGS / f"{file_stem(log_path)}.localized.mcap"
+    _refuse_same(target, log_path, map_path)
+    log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame, use, salvage)
     if map_path:
         from .mapping import load_map
         line_map = load_map(map_path)
@@ -389,7 +436,6 @@ def localize(log_paths: tuple[str, ...], map_path: str | None, sensors: str, out
         line_map = log.line_map
     else:
         raise FuzzysegError(f"{log_path}: the log carries no map.json; give --map MAP")
-    target = Path(out) if out else LOGS / f"{file_stem(log_path)}.localized.mcap"
     progress = Progress("localize", quiet or as_json)
     run = run_localization(log, line_map, cfg, use, progress=progress)
     progress.close()
@@ -515,17 +561,22 @@ def report(results: tuple[str, ...], out: str | None, compare: tuple[str, ...], 
 @cli.command()
 @click.argument("log_path", metavar="LOG")
 @click.option("--json", "as_json", is_flag=True, help="Print as JSON.")
-def info(log_path: str, as_json: bool) -> None:
+@click.option("--check", is_flag=True,
+              help="Also verify every chunk's CRC and the data section's (reads the whole file).")
+def info(log_path: str, as_json: bool, check: bool) -> None:
     """Topics, types, counts, duration and attachments of an MCAP file or ROS 2 bag.
+
+    The summary's CRC is always checked; --check verifies every chunk too.
 
     \b
     Examples:
       fuzzyseg info logs/office-seed0.mcap
+      fuzzyseg info logs/office-seed0.mcap --check
       fuzzyseg info path/to/rosbag2_folder --json
     """
     from .io.logs import log_info
 
-    data = log_info(log_path)
+    data = log_info(log_path, check=check)
     if as_json:
         click.echo(json.dumps(data, indent=1, default=str))
         return
@@ -564,11 +615,12 @@ def import_carmen(file: str, out: str | None, map_path: str | None, quiet: bool)
     from .io.carmen import read_carmen
     from .io.logs import write_log
 
+    target = Path(out) if out else LOGS / f"{file_stem(file)}.mcap"
+    _refuse_same(target, file, map_path)
     log = read_carmen(file)
     if map_path:
         from .mapping import load_map
         log.line_map = load_map(map_path)
-    target = Path(out) if out else LOGS / f"{file_stem(file)}.mcap"
     write_log(target, log)
     n = len(log.scans) if log.scans is not None else 0
     gt = "with" if log.ground_truth is not None else "without"
@@ -603,8 +655,52 @@ def params(config_path: str | None, sets: tuple[str, ...]) -> None:
         click.echo("")
 
 
+def _parse_size(text: str) -> float:
+    """``"4G"``, ``"500M"``, ``"2.5GB"``, ``"1e9"`` -> bytes."""
+    import re
+    m = re.fullmatch(r"\s*([0-9]+(?:\.[0-9]*)?(?:[eE][+-]?[0-9]+)?)\s*([kKmMgGtT]?)[bB]?\s*",
+                     text, flags=re.ASCII)
+    if not m or float(m.group(1)) <= 0:
+        raise FuzzysegError(f"--max-memory {text!r}: expected a positive size such as 4G or 500M")
+    scale = {"": 1, "k": 2**10, "m": 2**20, "g": 2**30, "t": 2**40}[m.group(2).lower()]
+    return float(m.group(1)) * scale
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that every ``finally`` (temporary files) runs."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise Terminated
+
+
+def _note(message: warnings.WarningMessage | Warning | str, category: type, filename: str,
+          lineno: int, file: object = None, line: str | None = None) -> None:
+    """Warnings from the library reach the terminal as one ``fuzzyseg: note:`` line each."""
+    click.echo(f"fuzzyseg: note: {message}", err=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the CLI, turning every error into one line and an exit status."""
+    import numpy as np
+
+    np.seterr(all="ignore")  # the code checks its numbers; no numpy warning is shown
+    warnings.filterwarnings("ignore", category=RuntimeWarning)
+    previous_show = warnings.showwarning
+    warnings.showwarning = _note
+    try:
+        previous_term = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread (e.g. called from a test runner's worker)
+        previous_term = None
+    try:
+        return _run(argv)
+    finally:
+        warnings.showwarning = previous_show
+        if previous_term is not None:
+            signal.signal(signal.SIGTERM, previous_term)
+
+
+def _run(argv: list[str] | None) -> int:
     try:
         status = cli.main(args=argv, prog_name="fuzzyseg", standalone_mode=False)
         if isinstance(status, int) and status:  # click.exceptions.Exit(status) in a command
@@ -628,7 +724,18 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         click.echo("fuzzyseg: interrupted", err=True)
         return 130
+    except Terminated:
+        click.echo("fuzzyseg: terminated", err=True)
+        return 143
     except BrokenPipeError:
+        return 1
+    except MemoryError:
+        click.echo("fuzzyseg: error: out of memory; use a coarser grid (--set grid.cell_size) "
+                   "or a smaller map", err=True)
+        return 1
+    except OSError as exc:  # the environment: permissions, a full disk, a folder in the way
+        where = f"{exc.filename}: " if exc.filename else ""
+        click.echo(f"fuzzyseg: error: {where}{exc.strerror or exc}", err=True)
         return 1
     except Exception as exc:  # a bug: still one line, the traceback on request
         if os.environ.get("FUZZYSEG_DEBUG"):

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -314,6 +315,14 @@ class GridConfig:
     snapshot_budget_mb: float = 256.0  # MB, the /belief snapshots of a run hold at most about
     #   this much: on a large floor the period is stretched (the Infinite Corridor's 4.8 M
     #   cells at 1 s over 1,941 scans would have kept 37 GB)
+    unseen_time: float = 1.0  # s, no applied observation for longer than this: the robot is
+    unseen_travel: float = 0.5  # m, ... or for more odometric travel than this: unseen, its
+    #   estimates (odometry only, at the scan period, growing box) are not converged
+    reacquire_updates: int = 10  # -, after being unseen, converged again only after this many
+    #   grid updates with an applied observation (a kidnapped robot's first fix may be wrong)
+    # --- resources
+    max_memory: float = 0.0  # bytes, budget for the grid and its sensor model (0 = half of
+    #   the machine's RAM): a larger grid is refused before it is allocated (--max-memory)
 
 
 @dataclass
@@ -334,8 +343,75 @@ class Config:
         return {f"{s}.{k}": str(v) for s, sec in self.to_dict().items() for k, v in sec.items()}
 
 
+# Allowed ranges (inclusive unless noted) by ``section.name``; "(" excludes the bound.
+# Every other number must be finite and >= 0 (tuples, e.g. mounts: finite).
+POSITIVE = "(0"
+RANGES: dict[str, tuple[str | float, float]] = {
+    **{f"sim.{n}": (POSITIVE, math.inf) for n in (
+        "duration", "sim_rate", "odom_rate", "control_rate", "robot_radius", "track",
+        "laser_beams", "laser_fov_deg", "laser_range_max", "laser_rate", "sonar_cone_deg",
+        "sonar_range_max", "sonar_rate", "sonar_groups", "sonar_rays", "route_cell",
+        "waypoint_area", "lookahead", "slip_mean", "odom_slip", "v_max", "w_max", "accel",
+        "yaw_accel", "slip_tau")},
+    "sim.laser_fov_deg": (POSITIVE, 360.0), "sim.laser_dropout": (0.0, 1.0),
+    "sim.sonar_multipath": (0.0, 1.0), "sim.sonar_cone_deg": (POSITIVE, 180.0),
+    **{f"laser.{n}": (POSITIVE, math.inf) for n in ("range_max", "n_min")},
+    "laser.n_min": (2, math.inf), "laser.breakpoint_lambda_deg": (POSITIVE, 90.0),
+    **{f"sonar.{n}": (POSITIVE, math.inf) for n in ("buffer_size", "extract_rate",
+                                                     "range_threshold")},
+    "sonar.min_points": (2, math.inf), "sonar.ang_deg": (0.0, 180.0),
+    "fusion.eps_theta": (0.0, 1.0), "fusion.eps_rho": (0.0, 1.0),
+    "fusion.max_angle_deg": (0.0, 180.0), "fusion.k_cap": (1, math.inf),
+    "fusion.global_k_cap": (1, math.inf),
+    "grid.cell_size": (POSITIVE, math.inf), "grid.visibility_bins": (1, 100_000),
+    "grid.cycle_rate": (POSITIVE, math.inf), "grid.snapshot_period": (POSITIVE, math.inf),
+    "grid.lost_window": (1, math.inf), "grid.blob_size": (POSITIVE, math.inf),
+    **{f"grid.{n}": (0.0, 1.0) for n in (
+        "obs_floor", "window_threshold", "bias_floor", "height_floor", "outlier_gate",
+        "conflict_to_bias", "peak_threshold", "box_threshold", "reliability_threshold",
+        "rival_ratio", "cell_spread")},
+    "grid.height_floor": (POSITIVE, 1.0), "grid.peak_threshold": (POSITIVE, 1.0),
+}
+_ASCII_FLOAT = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?", re.ASCII)
+_ASCII_INT = re.compile(r"[+-]?\d+", re.ASCII)
+
+
+def _check_range(where: str, value: Any) -> Any:
+    """``value`` if it is finite and within ``where``'s range, else a one-line error."""
+    values = value if isinstance(value, tuple) else (value,)
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            continue
+        if not math.isfinite(v):
+            raise FuzzysegError(f"parameter {where}: {v!r} is not a finite number")
+    if isinstance(value, tuple) or isinstance(value, bool) or not isinstance(value, int | float):
+        return value
+    lo, hi = RANGES.get(where, (0.0, math.inf))
+    low_ok = value > 0 if lo == POSITIVE else value >= lo
+    if not low_ok or value > hi:
+        lo_text = "> 0" if lo == POSITIVE else f">= {lo:g}"
+        hi_text = f" and <= {hi:g}" if math.isfinite(hi) else ""
+        raise FuzzysegError(f"parameter {where}: {value!r} is out of range (must be "
+                            f"{lo_text}{hi_text})")
+    return value
+
+
 def _coerce(section: str, name: str, current: Any, value: Any) -> Any:
+    return _check_range(f"{section}.{name}", _convert(section, name, current, value))
+
+
+def _convert(section: str, name: str, current: Any, value: Any) -> Any:
     where = f"{section}.{name}"
+    if isinstance(value, str) and not isinstance(current, str | bool) and current is not None:
+        # plain ASCII numbers only: no "1_0", no unicode digits, no "inf" / "nan"
+        items = [v.strip() for v in value.strip().strip("()[]").split(",") if v.strip()] \
+            if isinstance(current, tuple) else [value.strip()]
+        kind = current[0] if isinstance(current, tuple) and current else current
+        pattern = _ASCII_INT if isinstance(kind, int) and not isinstance(kind, bool) \
+            else _ASCII_FLOAT
+        if not all(pattern.fullmatch(v) for v in items):
+            raise FuzzysegError(f"parameter {where}: cannot use {value!r} "
+                                f"(expected {type(current).__name__}, plain digits)")
     try:
         if isinstance(current, bool):
             if isinstance(value, str):

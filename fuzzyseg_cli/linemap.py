@@ -10,6 +10,7 @@ Reading and writing the JSON file is :mod:`fuzzyseg_cli.io.linemap`.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,6 +19,7 @@ from .errors import FuzzysegError
 
 FORMAT = "fuzzyseg.line_map/1"
 MATERIALS = ("wall", "glass", "dark")
+MAX_COORD = 1e6  # m, coordinates beyond this are refused (no building is 1000 km across)
 
 
 @dataclass
@@ -107,7 +109,10 @@ def line_map_from_dict(data: object, source: str = "line map") -> LineMap:
             b = [float(v) for v in s["end"]]
             if len(a) != 2 or len(b) != 2:
                 raise ValueError
-        except (KeyError, TypeError, ValueError):
+            if not all(math.isfinite(v) and abs(v) < MAX_COORD for v in a + b):
+                raise FuzzysegError(f"{source}: segment {i} has a coordinate that is NaN, "
+                                    f"infinite or beyond {MAX_COORD:g} m")
+        except (KeyError, TypeError, ValueError, OverflowError):
             raise FuzzysegError(
                 f"{source}: segment {i} needs 'start' and 'end' as [x, y]") from None
         mat = s.get("material", "wall")
@@ -123,7 +128,11 @@ def line_map_from_dict(data: object, source: str = "line map") -> LineMap:
                 t_rho.append([float(v) for v in s["t_rho"]][:4])
                 t_theta.append([float(v) for v in s["t_theta"]][:4])
                 k.append(int(s.get("k", 1)))
-            except (KeyError, TypeError, ValueError):
+                if not all(math.isfinite(v) for v in [rho[-1], theta[-1], *t_rho[-1],
+                                                      *t_theta[-1]]) \
+                        or len(t_rho[-1]) != 4 or len(t_theta[-1]) != 4:
+                    raise ValueError
+            except (KeyError, TypeError, ValueError, OverflowError):
                 raise FuzzysegError(f"{source}: segment {i} has malformed fuzzy fields") from None
     m = LineMap(np.array(starts), np.array(ends), np.array(mats), str(data.get("frame_id", "map")))
     if fuzzy:

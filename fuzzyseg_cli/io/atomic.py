@@ -1,6 +1,9 @@
 """Write outputs to a temporary file beside the target and rename it at the end.
 
-A failure (an exception, Ctrl-C) leaves no half-written output behind.
+A failure (an exception, Ctrl-C, SIGTERM turned into an exception by the CLI) leaves no
+half-written output behind and an existing output untouched. Operating-system errors
+(permissions, a full disk, a folder in the way) become one :class:`FuzzysegError` naming
+the target.
 """
 
 from __future__ import annotations
@@ -11,14 +14,25 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
+from ..errors import FuzzysegError
+
+
+def _cannot_write(target: Path, exc: OSError) -> FuzzysegError:
+    return FuzzysegError(f"{target}: cannot write ({exc.strerror or exc})")
+
 
 @contextlib.contextmanager
 def atomic_path(target: str | os.PathLike[str]) -> Iterator[Path]:
     """Yield a temporary path in the target's folder; rename it onto ``target`` on success."""
     target = Path(target)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
-    os.close(fd)
+    if target.is_dir():
+        raise FuzzysegError(f"{target}: is a folder; give a file name for the output")
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
+        os.close(fd)
+    except OSError as exc:
+        raise _cannot_write(target, exc) from None
     tmp_path = Path(tmp)
     try:
         yield tmp_path
@@ -27,9 +41,11 @@ def atomic_path(target: str | os.PathLike[str]) -> Iterator[Path]:
             os.umask(umask)
             os.chmod(tmp_path, 0o666 & ~umask)
         os.replace(tmp_path, target)
+    except OSError as exc:
+        raise _cannot_write(target, exc) from None
     finally:
-        if tmp_path.exists():
-            tmp_path.unlink()
+        with contextlib.suppress(OSError):
+            tmp_path.unlink(missing_ok=True)
 
 
 def write_text_atomic(target: str | os.PathLike[str], text: str) -> None:

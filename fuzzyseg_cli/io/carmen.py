@@ -44,9 +44,11 @@ ODOM lines merged with the laser records' odometry poses, sorted by time.
 from __future__ import annotations
 
 import gzip
+import io
 import math
 import os
 import re
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -203,9 +205,22 @@ def _parse(lines, source: str) -> _Parsed:
                         p.range_max_param = float(tok[2])
                     except ValueError:
                         pass
-    except (OSError, EOFError, UnicodeDecodeError, gzip.BadGzipFile) as exc:
+    except (OSError, EOFError, UnicodeDecodeError, gzip.BadGzipFile, zlib.error) as exc:
         raise FuzzysegError(f"{source}: cannot read CARMEN log ({exc})") from None
     return p
+
+
+MAX_STAMP = 9.2e9  # s, stamps at or beyond this do not fit in int64 nanoseconds
+
+
+def _check_stamps(path: Path, p: _Parsed) -> None:
+    """Refuse stamps that are not time since the epoch: negative, or past year 2261."""
+    clocks = [o[5] for o in p.odom] + [t for t, _ in p.truepos]
+    clocks += [s.clock for scans in p.scans.values() for s in scans]
+    if clocks and not (min(clocks) >= 0.0 and max(clocks) < MAX_STAMP):
+        bad = min(clocks) if min(clocks) < 0 else max(clocks)
+        raise FuzzysegError(f"{path}: a timestamp of {bad:g} s is out of range (seconds "
+                            f"since 1970: from 0 to {MAX_STAMP:g})")
 
 
 def _ns(seconds: np.ndarray) -> np.ndarray:
@@ -284,18 +299,24 @@ def read_carmen(path: str | os.PathLike[str]) -> Log:
     Units: metres, radians, ns. ``odom`` in frame ``odom``; ``ground_truth`` (corrected logs
     or ``TRUEPOS``) in frame ``map``; scans in frame ``laser``.
     """
-    path = Path(path)
-    if not path.is_file():
+    path = Path("/dev/stdin") if str(path) == "-" else Path(path)
+    if not path.exists():
         raise FuzzysegError(f"{path}: no such file")
+    if path.is_dir():
+        raise FuzzysegError(f"{path}: a folder, not a CARMEN log")
     try:
         with open(path, "rb") as raw:
-            gz = raw.read(2) == b"\x1f\x8b"
-        fh = (gzip.open(path, "rt", encoding="utf-8") if gz
-              else open(path, encoding="utf-8"))
+            # a pipe or FIFO can be read only once: hold it in memory
+            data = None if path.is_file() else raw.read()
+            gz = (raw.read(2) if data is None else data[:2]) == b"\x1f\x8b"
+        binary = open(path, "rb") if data is None else io.BytesIO(data)  # noqa: SIM115
+        fh = io.TextIOWrapper(gzip.GzipFile(fileobj=binary) if gz else binary,
+                              encoding="utf-8")
     except OSError as exc:
-        raise FuzzysegError(f"{path}: cannot read CARMEN log ({exc})") from None
+        raise FuzzysegError(f"{path}: cannot read CARMEN log ({exc.strerror or exc})") from None
     with fh:
         p = _parse(fh, str(path))
+    _check_stamps(path, p)
     kind = next((k for k in _LASER_KINDS if p.scans[k]), None)
     if not p.odom and kind is None:
         raise FuzzysegError(f"{path}: not a CARMEN log (no ODOM, FLASER, RLASER or ROBOTLASER1 "

@@ -14,14 +14,17 @@ salvages the intact part into a new, valid file.
 
 from __future__ import annotations
 
+import io
+import struct
+import zlib
 from collections import defaultdict
 from collections.abc import Iterator
 from pathlib import Path
 
-from mcap.exceptions import McapError
+from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
-from mcap.records import Attachment, Channel, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata, Schema
+from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from .. import __version__
@@ -146,6 +149,12 @@ class Bag:
     def metadata(self) -> dict[str, dict[str, str]]:
         return {}
 
+    def verify(self, chunks: bool = True) -> None:
+        """Check the file's integrity (CRCs) beyond what opening it checks."""
+
+    def dropped(self) -> tuple[int, list[str]]:
+        return 0, []
+
     def close(self) -> None:
         pass
 
@@ -157,15 +166,34 @@ class Bag:
 
 
 class McapFile:
-    """One MCAP file: indexed access through its summary, or a sequential scan without one."""
+    """One MCAP file: indexed access through its summary, or a sequential scan without one.
 
-    def __init__(self, path: Path) -> None:
+    Integrity (docs/formats.md "Exit codes"): the summary's CRC is checked on opening; every
+    chunk's CRC as its messages are read; the data section's CRC by :meth:`verify`. A
+    mismatch is a :class:`FuzzysegError` naming the chunk's time range, unless ``salvage``:
+    then bad chunks are skipped and counted in ``dropped_chunks`` / ``dropped_ranges``.
+    A pipe or FIFO (``-``, ``/dev/stdin``, ``<(cat log.mcap)``) is read into memory first.
+    """
+
+    def __init__(self, path: Path, salvage: bool = False) -> None:
         self.path = path
+        self.salvage = salvage
+        self.dropped_chunks = 0
+        self.dropped_ranges: list[str] = []
+        self._seen_bad: set[int] = set()
         try:
             self.stream = open(path, "rb")  # noqa: SIM115 - closed by close()
+            if not self.stream.seekable():  # a pipe: MCAP needs seeking, so hold it in memory
+                data = self.stream.read()
+                self.stream.close()
+                self.stream = io.BytesIO(data)
+            size = self.stream.seek(0, io.SEEK_END)
+            self.stream.seek(0)
+        except IsADirectoryError:
+            raise FuzzysegError(f"{path}: a folder, not an MCAP file") from None
         except OSError as exc:
-            raise FuzzysegError(f"{path}: cannot open ({exc.strerror})") from None
-        size = path.stat().st_size
+            raise FuzzysegError(f"{path}: cannot open ({exc.strerror or exc})") from None
+        self.size = size
         head = self.stream.read(len(MAGIC))
         if head != MAGIC:
             self.stream.close()
@@ -182,12 +210,22 @@ class McapFile:
         self.metadata_names: list[str] = []
         self.summary = None
         self.reader = None
+        self.footer: Footer | None = None
         if complete:
             self.stream.seek(0)
             self.reader = make_reader(self.stream)
             try:
                 self.summary = self.reader.get_summary()
-            except (McapError, ValueError, EOFError):
+                self._check_summary_crc()
+            except FuzzysegError:
+                if not salvage:
+                    raise
+                self.summary = None
+            except Exception:  # noqa: BLE001 - McapError, struct.error, ValueError...
+                if not salvage:
+                    raise FuzzysegError(f"{path}: damaged MCAP file (its footer or summary "
+                                        "cannot be read); --salvage reads it record by record"
+                                        ) from None
                 self.summary = None
         if self.summary is not None and (self.summary.chunk_indexes
                                          or (self.summary.statistics is not None
@@ -195,6 +233,23 @@ class McapFile:
             self._from_summary()
         else:
             self._scan(size)
+
+    def _check_summary_crc(self) -> None:
+        """The footer's CRC of the summary section (0: the writer wrote none)."""
+        self.stream.seek(self.size - len(MAGIC) - FOOTER_BODY)
+        body = self.stream.read(FOOTER_BODY)
+        summary_start, _, crc = struct.unpack("<QQI", body[9:])
+        self.footer = Footer(summary_start, 0, crc)
+        if crc == 0 or summary_start == 0:
+            return
+        if summary_start > self.size:
+            raise FuzzysegError(f"{self.path}: damaged MCAP footer (summary offset past the "
+                                "end); --salvage reads it record by record")
+        self.stream.seek(summary_start)
+        data = self.stream.read(self.size - len(MAGIC) - 4 - summary_start)
+        if zlib.crc32(data) != crc:
+            raise FuzzysegError(f"{self.path}: the MCAP summary fails its CRC check (the file "
+                                "is corrupted); --salvage reads it record by record")
 
     def _from_summary(self) -> None:
         s = self.summary
@@ -211,8 +266,31 @@ class McapFile:
             times = [(c.message_start_time, c.message_end_time) for c in s.chunk_indexes]
             self.start_ns = min(t[0] for t in times)
             self.end_ns = max(t[1] for t in times)
-            for _, channel, _ in self.reader.iter_messages():
-                self.counts[channel.id] += 1
+            for cid, _, _ in self.iter_raw(set(self.channels)):
+                self.counts[cid] += 1
+
+    def _bad_chunk(self, key: int, t0: int, t1: int, what: str) -> None:
+        """A chunk that fails its check: an error, or (salvage) counted and skipped."""
+        base = self.start_ns or t0
+        span = f"{(t0 - base) / 1e9:.2f}-{(t1 - base) / 1e9:.2f} s"
+        if not self.salvage:
+            raise FuzzysegError(f"{self.path}: the chunk of messages at {span} into the log "
+                                f"{what} (the file is corrupted); --salvage skips bad chunks")
+        if key not in self._seen_bad:
+            self._seen_bad.add(key)
+            self.dropped_chunks += 1
+            self.dropped_ranges.append(span)
+
+    def _chunk_records(self, chunk: Chunk, key: int) -> list:
+        try:
+            return breakup_chunk(chunk, validate_crc=True)
+        except CRCValidationError:
+            self._bad_chunk(key, chunk.message_start_time, chunk.message_end_time,
+                            "fails its CRC check")
+        except Exception:  # noqa: BLE001 - zstd, lz4, struct errors from a damaged chunk
+            self._bad_chunk(key, chunk.message_start_time, chunk.message_end_time,
+                            "cannot be decompressed")
+        return []
 
     def _scan(self, size: int) -> None:
         """Read every record in file order; a file that ends early is truncated."""
@@ -221,31 +299,42 @@ class McapFile:
         self.metadata_records: dict[str, dict[str, str]] = {}
         self.stream.seek(0)
         footer = False
+        offset = 0
         try:
-            for rec in StreamReader(self.stream).records:
-                if isinstance(rec, Schema):
-                    self.schemas[rec.id] = rec
-                elif isinstance(rec, Channel):
-                    self.channels[rec.id] = rec
-                elif isinstance(rec, Message):
-                    self.messages.append(rec)
-                elif isinstance(rec, Attachment):
-                    self.attachment_data[rec.name] = rec.data
-                    self.attachments.append((rec.name, len(rec.data)))
-                elif isinstance(rec, Metadata):
-                    self.metadata_records[rec.name] = dict(rec.metadata)
-                    self.metadata_names.append(rec.name)
-                elif isinstance(rec, Footer):
-                    footer = True
+            for rec in StreamReader(self.stream, emit_chunks=True).records:
+                offset += 1
+                recs = self._chunk_records(rec, offset) if isinstance(rec, Chunk) else [rec]
+                for r in recs:
+                    if isinstance(r, Schema):
+                        self.schemas[r.id] = r
+                    elif isinstance(r, Channel):
+                        self.channels[r.id] = r
+                    elif isinstance(r, Message):
+                        self.messages.append(r)
+                    elif isinstance(r, Attachment):
+                        self.attachment_data[r.name] = r.data
+                        self.attachments.append((r.name, len(r.data)))
+                    elif isinstance(r, Metadata):
+                        self.metadata_records[r.name] = dict(r.metadata)
+                        self.metadata_names.append(r.name)
+                    elif isinstance(r, Footer):
+                        footer = True
+        except FuzzysegError:
+            raise
         except Exception:  # noqa: BLE001 - struct.error, EOFError, McapError, zstd...
-            raise FuzzysegError(
-                f"{self.path}: truncated MCAP file (it ends inside a record after {size} bytes, "
-                "with no footer or summary); salvage the intact part with `pymcap-cli recover`"
-            ) from None
+            if not self.salvage:
+                raise FuzzysegError(
+                    f"{self.path}: truncated MCAP file or damaged record (a record cannot be read "
+                    f"within its {size} bytes); salvage the intact part with --salvage or "
+                    "`pymcap-cli recover`") from None
+            footer = True
+            self.dropped_chunks += 1
+            self.dropped_ranges.append("the rest of the file")
         if not footer:
             raise FuzzysegError(
                 f"{self.path}: truncated MCAP file (no footer after {size} bytes); salvage "
                 "the intact part with `pymcap-cli recover`")
+        self.messages = [m for m in self.messages if m.channel_id in self.channels]
         for m in self.messages:
             self.counts[m.channel_id] += 1
         if self.messages:
@@ -258,42 +347,93 @@ class McapFile:
                 if m.channel_id in channel_ids:
                     yield m.channel_id, m.log_time, m.data
             return
-        topics = [self.channels[c].topic for c in channel_ids]
-        try:
-            for _, channel, m in self.reader.iter_messages(topics=topics, log_time_order=False):
-                yield channel.id, m.log_time, m.data
-        except (McapError, ValueError, EOFError) as exc:
-            raise FuzzysegError(f"{self.path}: damaged MCAP file ({exc})") from None
+        chunks = sorted(self.summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+        for ci in chunks:
+            offsets = ci.message_index_offsets
+            if offsets and not any(c in offsets for c in channel_ids):
+                continue
+            try:
+                self.stream.seek(ci.chunk_start_offset + 1 + 8)
+                chunk = Chunk.read(ReadDataStream(self.stream))
+            except Exception:  # noqa: BLE001 - a damaged chunk index or chunk header
+                self._bad_chunk(ci.chunk_start_offset, ci.message_start_time,
+                                ci.message_end_time, "cannot be read")
+                continue
+            for rec in self._chunk_records(chunk, ci.chunk_start_offset):
+                if isinstance(rec, Message) and rec.channel_id in channel_ids:
+                    yield rec.channel_id, rec.log_time, rec.data
+
+    def verify(self, chunks: bool = True) -> None:
+        """Check the data section's CRC and (``chunks``, with a summary) every chunk's."""
+        if chunks and self.messages is None:
+            for _ in self.iter_raw(set(self.channels)):
+                pass
+        if self.footer is None or not self.footer.summary_start:
+            return
+        end = self.footer.summary_start - DATA_END_SIZE
+        if end <= len(MAGIC):
+            return
+        self.stream.seek(end)
+        rec = self.stream.read(DATA_END_SIZE)
+        if rec[:1] != b"\x0f":  # no DataEnd record just before the summary
+            return
+        expected = struct.unpack("<I", rec[9:13])[0]
+        if expected == 0:
+            return
+        self.stream.seek(0)
+        crc, left = 0, end
+        while left > 0:
+            block = self.stream.read(min(left, 1 << 22))
+            if not block:
+                break
+            crc = zlib.crc32(block, crc)
+            left -= len(block)
+        if crc != expected:
+            if not self.salvage:
+                raise FuzzysegError(f"{self.path}: the MCAP data section fails its CRC check "
+                                    "(the file is corrupted); --salvage skips bad chunks")
+            self.dropped_ranges.append("data section CRC mismatch")
 
     def attachment(self, name: str) -> bytes | None:
         if self.messages is not None:
             return self.attachment_data.get(name)
         if name not in (a[0] for a in self.attachments):
             return None
-        for a in self.reader.iter_attachments():
-            if a.name == name:
-                return a.data
+        try:
+            for a in self.reader.iter_attachments():
+                if a.name == name:
+                    return a.data
+        except Exception:  # noqa: BLE001
+            raise FuzzysegError(f"{self.path}: attachment {name} is damaged") from None
         return None
 
     def metadata(self) -> dict[str, dict[str, str]]:
         if self.messages is not None:
             return dict(self.metadata_records)
-        return {m.name: dict(m.metadata) for m in self.reader.iter_metadata()}
+        try:
+            return {m.name: dict(m.metadata) for m in self.reader.iter_metadata()}
+        except Exception:  # noqa: BLE001
+            raise FuzzysegError(f"{self.path}: MCAP metadata is damaged") from None
 
     def close(self) -> None:
         self.stream.close()
 
 
+FOOTER_BODY = 1 + 8 + 8 + 8 + 4  # bytes: opcode, length, summary start, offset start, CRC
+DATA_END_SIZE = 1 + 8 + 4  # bytes: opcode, length, data section CRC
+
+
 class McapBag(Bag):
     """One MCAP file, or the MCAP files of a rosbag2 folder, decoded with their schemas."""
 
-    def __init__(self, path: Path, files: list[Path], kind: str = "mcap") -> None:
+    def __init__(self, path: Path, files: list[Path], kind: str = "mcap",
+                 salvage: bool = False) -> None:
         super().__init__(path)
         self.kind = kind
         self.files: list[McapFile] = []
         try:
             for f in files:
-                self.files.append(McapFile(f))
+                self.files.append(McapFile(f, salvage))
         except BaseException:
             self.close()
             raise
@@ -334,6 +474,15 @@ class McapBag(Bag):
             ids = {cid for cid, ch in f.channels.items() if ch.topic in topics}
             for cid, log_time, raw in f.iter_raw(ids):
                 yield f.channels[cid].topic, log_time, raw
+
+    def verify(self, chunks: bool = True) -> None:
+        for f in self.files:
+            f.verify(chunks)
+
+    def dropped(self) -> tuple[int, list[str]]:
+        """Chunks skipped by --salvage: their number and time ranges."""
+        return (sum(f.dropped_chunks for f in self.files),
+                [r for f in self.files for r in f.dropped_ranges])
 
     def decode(self, raw: bytes, topic: str) -> object:
         typename = self.topics[topic]
@@ -414,8 +563,9 @@ def _bag_folder_files(path: Path) -> tuple[str, list[Path], str]:
     return storage, files, compression
 
 
-def open_bag(path: str | Path) -> Bag:
-    path = Path(path)
+def open_bag(path: str | Path, salvage: bool = False) -> Bag:
+    """Open a log; ``-`` is standard input; ``salvage`` skips MCAP chunks that fail checks."""
+    path = Path("/dev/stdin") if str(path) == "-" else Path(path)
     if not path.exists():
         raise FuzzysegError(f"{path}: no such file or folder")
     if path.is_dir():
@@ -426,11 +576,11 @@ def open_bag(path: str | Path) -> Bag:
             missing = [f for f in files if not f.is_file()]
             if missing:
                 raise FuzzysegError(f"{path}: bag file {missing[0].name} is missing")
-            return McapBag(path, files, kind="rosbag2 (mcap)")
+            return McapBag(path, files, kind="rosbag2 (mcap)", salvage=salvage)
         return RosbagsBag(path)
     if path.suffix == ".db3":
         return RosbagsBag(path)
-    return McapBag(path, [path])
+    return McapBag(path, [path], salvage=salvage)
 
 
 def topic_list(bag: Bag) -> str:

@@ -8,6 +8,7 @@ header stamp. Frames follow REP 105 (``map``, ``odom``, ``base_link``).
 
 from __future__ import annotations
 
+import math
 import re
 import warnings
 from collections import defaultdict
@@ -44,6 +45,7 @@ from .messages import (
 from .tf import matrix, odom_from_tf, planar, transform_msg, tree_from, turn_upright
 
 MAP_ATTACHMENT = "map.json"
+ZERO_QUATERNION = 1e-12  # -, a quaternion with a smaller squared norm has no orientation
 
 
 def add_track(out: McapOut, topic: str, track: PoseTrack) -> None:
@@ -110,11 +112,24 @@ class TrackBuilder:
             self.child = child
         self.stamps.append(stamp_of(msg.header) or log_time)
         v = (twist.linear.x, twist.angular.z) if twist is not None else (0.0, 0.0)
-        self.rows.append((pose.position.x, pose.position.y, yaw_of(pose.orientation), *v))
+        q = pose.orientation
+        unit = q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w > ZERO_QUATERNION
+        yaw = yaw_of(q) if unit else math.nan
+        self.rows.append((pose.position.x, pose.position.y, yaw, *v))
 
-    def track(self, frame_id: str, child: str) -> PoseTrack:
+    def track(self, frame_id: str, child: str, topic: str = "") -> PoseTrack:
         stamps = np.asarray(self.stamps, dtype=np.int64)
         rows = np.asarray(self.rows, dtype=float).reshape(-1, 5)
+        # a pose with a NaN / inf coordinate or a zero quaternion is dropped and counted
+        bad = ~np.isfinite(rows[:, :3]).all(axis=1)
+        if bad.any():
+            if bad.all():
+                raise FuzzysegError(f"{topic}: none of its {len(rows)} poses is usable "
+                                    "(NaN or infinite coordinates, or zero quaternions)")
+            warnings.warn(f"{topic}: dropped {int(bad.sum())} of {len(rows)} poses with NaN or "
+                          "infinite coordinates or a zero quaternion", stacklevel=2)
+            stamps, rows = stamps[~bad], rows[~bad]
+        rows[:, 3:5] = np.where(np.isfinite(rows[:, 3:5]), rows[:, 3:5], 0.0)
         order = np.argsort(stamps, kind="stable")
         stamps, rows = stamps[order], rows[order]
         vel = rows[:, 3:5] if self.typename == ODOMETRY and np.any(rows[:, 3:5]) else None
@@ -130,7 +145,7 @@ def _missing_topic(bag: Bag, what: str, topic: str, option: str) -> FuzzysegErro
 def read_log(path: str | Path, *, scan_topic: str | None = "/scan",
              sonar_topic: str | None = "/sonar", odom_topic: str = "/odom",
              ground_truth_topic: str | None = "/ground_truth",
-             base_frame: str = "base_link") -> Log:
+             base_frame: str = "base_link", salvage: bool = False) -> Log:
     """Read a log (our MCAP, a bare ``.mcap``, or a rosbag2 folder / ``.db3``) into a Log.
 
     Laser ranges outside ``[range_min, range_max]`` become NaN. Sensor mounts come from
@@ -145,7 +160,7 @@ def read_log(path: str | Path, *, scan_topic: str | None = "/scan",
     order. Stamps are header stamps (log time where a header stamp is zero).
     """
     base_frame = frame_name(base_frame)
-    with open_bag(path) as bag:
+    with open_bag(path, salvage) as bag:
         wanted: set[str] = set()
         if scan_topic:
             if scan_topic not in bag.topics:
@@ -200,6 +215,8 @@ def read_log(path: str | Path, *, scan_topic: str | None = "/scan",
             else:
                 others[topic].append((log_time, msg))
 
+        bag.verify(chunks=False)
+        _note_dropped(bag)
         tree = tree_from(static_edges, base_frame)
 
         def mount(frame: str) -> np.ndarray:
@@ -310,25 +327,36 @@ def _decode_track(bag: Bag, topic: str, bulk: dict[str, tuple[list[int], list[by
                 body = np.ascontiguousarray(table[:, 4 + pos:]).view("<f8")
                 qx, qy, qz, qw = body[:, 3], body[:, 4], body[:, 5], body[:, 6]
                 yaw = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+                yaw[~(qx * qx + qy * qy + qz * qz + qw * qw > ZERO_QUATERNION)] = np.nan
                 builder = TrackBuilder(typename)
                 builder.frame_id = frame_name(first.header.frame_id)
                 builder.child = frame_name(first.child_frame_id)
                 builder.stamps = table_stamps(table, times)
                 builder.rows = np.column_stack([body[:, 0], body[:, 1], yaw, body[:, 43],
                                                 body[:, 48]])
-                return builder.track(frame_id, child)
+                return builder.track(frame_id, child, f"{bag.path}: {topic}")
         msgs = [(t, bag.decode(r, topic)) for t, r in zip(times, raws, strict=True)]
     else:
         msgs = others.get(topic, [])
     builder = TrackBuilder(typename)
     for log_time, msg in msgs:
         builder.add(msg, log_time)
-    return builder.track(frame_id, child)
+    return builder.track(frame_id, child, f"{bag.path}: {topic}")
 
 
 def _laser_scans(path: Path, stamps: list[int], ranges: list[np.ndarray],
                  geom: tuple) -> LaserScans:
     angle_min, increment, range_min, range_max, frame, n_beams = geom
+    if n_beams == 0:
+        raise FuzzysegError(f"{path}: the laser scans have no beams")
+    if not (math.isfinite(angle_min) and math.isfinite(increment) and increment != 0.0
+            and abs(increment) * (n_beams - 1) <= 2 * math.pi + 1e-6):
+        raise FuzzysegError(f"{path}: the laser scans' angles are unusable (angle_min "
+                            f"{angle_min}, angle_increment {increment}: finite, non-zero, "
+                            "a field of view of at most 360 degrees)")
+    if not (math.isfinite(range_min) and range_max > range_min):
+        raise FuzzysegError(f"{path}: the laser scans' range limits are unusable "
+                            f"(range_min {range_min}, range_max {range_max})")
     lengths = {len(r) for r in ranges}
     if len(lengths) == 1:
         table = np.asarray(ranges, dtype=np.float32).reshape(len(ranges), n_beams)
@@ -369,18 +397,38 @@ def _sonar_readings(stamps: list[int], frames: list[str], ranges: list[float],
     order = np.argsort(stamps_arr, kind="stable")
     sensor = np.array([index[f] for f in frames], dtype=np.int64)
     fov, min_range, max_range = geom
-    return SonarReadings(stamps_arr[order], sensor[order],
-                         np.asarray(ranges, dtype=float)[order], mounts, fov, min_range, max_range)
+    if not (math.isfinite(fov) and 0 <= fov <= math.pi and math.isfinite(min_range)
+            and max_range > min_range):
+        raise FuzzysegError(f"sonar: unusable Range geometry (field_of_view {fov}, "
+                            f"min_range {min_range}, max_range {max_range})")
+    values = np.asarray(ranges, dtype=float)[order]
+    ok = np.isfinite(values)
+    if not ok.all():  # NaN or inf readings are dropped and counted
+        warnings.warn(f"sonar: dropped {int((~ok).sum())} of {len(ok)} readings with NaN or "
+                      "infinite ranges", stacklevel=3)
+    return SonarReadings(stamps_arr[order][ok], sensor[order][ok], values[ok], mounts, fov,
+                         min_range, max_range)
 
 
-def log_info(path: str | Path) -> dict:
+def _note_dropped(bag: Bag) -> None:
+    n, ranges = bag.dropped()
+    if ranges:
+        shown = ", ".join(ranges[:5]) + (", ..." if len(ranges) > 5 else "")
+        warnings.warn(f"{bag.path}: --salvage skipped {n} damaged chunk(s) and their messages "
+                      f"({shown})", stacklevel=3)
+
+
+def log_info(path: str | Path, check: bool = False, salvage: bool = False) -> dict:
     """What a log holds, without decoding messages.
 
     Returns ``{"path", "format", "topics": [{"topic", "type", "count"}], "message_count",
     "start_ns", "end_ns", "duration_s", "attachments": [{"name", "size"}], "metadata":
     [names]}``; times in ns since the epoch, duration in seconds.
     """
-    with open_bag(path) as bag:
+    with open_bag(path, salvage) as bag:
+        if check:
+            bag.verify()
+            _note_dropped(bag)
         topics = [{"topic": t, "type": bag.topics[t], "count": int(bag.counts.get(t, 0))}
                   for t in sorted(bag.topics)]
         return {

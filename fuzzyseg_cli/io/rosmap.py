@@ -15,6 +15,7 @@ The walls are traced into lines by :mod:`fuzzyseg_cli.mapping`.
 
 from __future__ import annotations
 
+import math
 import os
 import re
 from dataclasses import dataclass
@@ -130,7 +131,9 @@ class RosMap:
 
 # ----------------------------------------------------------------------------- loading
 def _is_number(value: object) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
+    """A finite int or float (YAML's .inf and .nan are refused)."""
+    return (isinstance(value, int | float) and not isinstance(value, bool)
+            and math.isfinite(value) and abs(value) < 1e9)
 
 
 def read_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
@@ -144,10 +147,10 @@ def read_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
     if not isinstance(image, str) or not image:
         raise FuzzysegError(f"{path}: 'image' must be a file name")
     if not _is_number(res) or not res > 0:
-        raise FuzzysegError(f"{path}: 'resolution' must be a positive number [m/cell]")
+        raise FuzzysegError(f"{path}: 'resolution' must be a positive finite number [m/cell]")
     if (not isinstance(origin, list) or len(origin) not in (2, 3)
             or not all(_is_number(v) for v in origin)):
-        raise FuzzysegError(f"{path}: 'origin' must be [x, y, yaw]")
+        raise FuzzysegError(f"{path}: 'origin' must be [x, y, yaw], finite numbers")
     mode = str(meta.get("mode", "trinary"))
     if mode not in MAP_MODES:
         raise FuzzysegError(f"{path}: unsupported map mode {mode!r} ({', '.join(MAP_MODES)})")
@@ -155,9 +158,11 @@ def read_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
         negate = bool(int(float(meta.get("negate", 0))))  # type: ignore[arg-type]
         occ_t = float(meta.get("occupied_thresh", 0.65))  # type: ignore[arg-type]
         free_t = float(meta.get("free_thresh", 0.196))  # type: ignore[arg-type]
-    except (TypeError, ValueError):
+        if not (0.0 <= free_t <= 1.0 and 0.0 <= occ_t <= 1.0):
+            raise ValueError
+    except (TypeError, ValueError, OverflowError):
         raise FuzzysegError(f"{path}: 'negate', 'occupied_thresh' and 'free_thresh' must be "
-                            "numbers") from None
+                            "numbers (thresholds from 0 to 1)") from None
     image_path = Path(image) if Path(image).is_absolute() else path.parent / image
     values, alpha = _read_image(image_path)
     occupied, free = occupancy_from_image(values, mode=mode, negate=negate,
