@@ -99,7 +99,12 @@ def _read_log(path: str, scan_topic: str, odom_topic: str, sonar_topic: str,
 
 
 def _refuse_same(target: Path, *inputs: str | None) -> None:
-    """Refuse an output that is one of the inputs (it would be replaced by the output)."""
+    """Refuse, before any work, an output that is one of the inputs (it would be replaced
+    by the output), a folder or a device."""
+    if target.is_dir():
+        raise FuzzysegError(f"{target}: is a folder; give a file name for the output")
+    if target.exists() and not target.is_file():
+        raise FuzzysegError(f"{target}: not a regular file; give a file name for the output")
     for item in inputs:
         if not item or item == "-":
             continue
@@ -318,6 +323,8 @@ def map_cmd(log_path: str | None, poses: str, from_grid: str | None, sensors: st
         progress = Progress("map", quiet)
         line_map = build_global_map(log, track, cfg, use, progress=progress)
         progress.close()
+    if len(line_map) == 0:
+        raise FuzzysegError(f"{from_grid or log_path}: no walls found, so no map was written")
     save_line_map(line_map, target)
     _say(quiet, f"wrote {target} ({len(line_map)} segments, {line_map.lengths.sum():.1f} m)")
     if plot:
@@ -423,8 +430,8 @@ def localize(log_paths: tuple[str, ...], map_path: str | None, sensors: str, out
         _end_batch(_run_batch(jobs, n_jobs, scheduler, quiet, as_json))
         return
     log_path = log_paths[0]
+    from .budget import check_grid
     from .io.results import write_results
-    from .localize import localize as run_localization
 
     target = Path(out) if out else LOGS / f"{file_stem(log_path)}.localized.mcap"
     _refuse_same(target, log_path, map_path)
@@ -436,6 +443,9 @@ def localize(log_paths: tuple[str, ...], map_path: str | None, sensors: str, out
         line_map = log.line_map
     else:
         raise FuzzysegError(f"{log_path}: the log carries no map.json; give --map MAP")
+    check_grid(line_map, cfg.grid)  # before the (slow) import of the loop and any allocation
+    from .localize import localize as run_localization
+
     progress = Progress("localize", quiet or as_json)
     run = run_localization(log, line_map, cfg, use, progress=progress)
     progress.close()

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import fusion
+from .budget import check_grid
 from .config import Config
 from .errors import FuzzysegError
 from .geometry import compose, relative, wrap_angle
@@ -173,6 +174,7 @@ class Localizer:
         self.line_map = line_map
         self.laser = laser
         gcfg = config.grid
+        check_grid(line_map, gcfg)  # refuse, before allocating, a grid beyond the budget
         self.grid = PossibilityGrid.ignorance(line_map, gcfg)
         self.observer = Observer(self.grid, line_map, gcfg,
                                  laser_range=laser.range_max if laser is not None else None,

@@ -243,6 +243,8 @@ def load_ros_map(yaml_path: str | os.PathLike[str], *, delta_max: float = 0.05, 
     ``min_length`` [m]: shorter lines are dropped. Frame ``map``, metres.
     """
     grid = read_ros_map(yaml_path)
+    if not grid.occupied.any():
+        raise FuzzysegError(f"{yaml_path}: the map has no occupied cells: no walls to trace")
     return occupancy_to_line_map(grid.occupied, grid.free, grid.resolution, grid.origin,
                                  delta_max=delta_max, n_min=n_min, min_length=min_length)
 

@@ -27,6 +27,8 @@ def atomic_path(target: str | os.PathLike[str]) -> Iterator[Path]:
     target = Path(target)
     if target.is_dir():
         raise FuzzysegError(f"{target}: is a folder; give a file name for the output")
+    if target.exists() and not target.is_file():  # a device or FIFO is never replaced
+        raise FuzzysegError(f"{target}: not a regular file; give a file name for the output")
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)

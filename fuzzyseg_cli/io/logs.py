@@ -119,7 +119,7 @@ class TrackBuilder:
 
     def track(self, frame_id: str, child: str, topic: str = "") -> PoseTrack:
         stamps = np.asarray(self.stamps, dtype=np.int64)
-        rows = np.asarray(self.rows, dtype=float).reshape(-1, 5)
+        rows = np.array(self.rows, dtype=float).reshape(-1, 5)  # a copy: rows may be a view
         # a pose with a NaN / inf coordinate or a zero quaternion is dropped and counted
         bad = ~np.isfinite(rows[:, :3]).all(axis=1)
         if bad.any():
@@ -359,7 +359,8 @@ def _laser_scans(path: Path, stamps: list[int], ranges: list[np.ndarray],
                             f"(range_min {range_min}, range_max {range_max})")
     lengths = {len(r) for r in ranges}
     if len(lengths) == 1:
-        table = np.asarray(ranges, dtype=np.float32).reshape(len(ranges), n_beams)
+        # a copy: a table of one message is a read-only view of its bytes
+        table = np.array(ranges, dtype=np.float32).reshape(len(ranges), n_beams)
     else:
         # Some drivers vary the beam count slightly; keep the first scan's geometry.
         warnings.warn(f"{path}: laser scans have {min(lengths)}..{max(lengths)} beams; "

@@ -23,10 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..budget import check_pixels
 from ..errors import FuzzysegError
 from .files import read_yaml
 
 MAP_SAVER_UNKNOWN = 205  # -, the pixel value map_saver writes for unknown cells
+BYTES_PER_PIXEL = 8  # bytes at peak per pixel of an 8-bit map (image, masks, edge masks)
 
 
 # ----------------------------------------------------------------------------- reading
@@ -49,12 +51,15 @@ def _read_pgm(path: Path) -> np.ndarray:
     if magic not in (b"P5", b"P2") or width < 1 or height < 1 or not 0 < maxval < 65536:
         raise FuzzysegError(f"{path}: unsupported image format (only PGM P5/P2 and PNG)")
     count = width * height
+    check_pixels(count, BYTES_PER_PIXEL, str(path))
     if magic == b"P5":
         pos += 1  # one whitespace byte ends the header
         dtype = np.dtype(">u2") if maxval > 255 else np.dtype(np.uint8)
         raw = np.frombuffer(data, dtype=dtype, count=-1, offset=pos)
         if raw.size < count:
             raise FuzzysegError(f"{path}: PGM image is truncated ({raw.size} of {count} pixels)")
+        if dtype == np.uint8 and maxval == 255:  # kept as bytes: a 20000² map is 400 MB
+            return raw[:count].reshape(height, width)
         values = raw[:count].astype(float)
     else:
         try:
@@ -99,6 +104,16 @@ def occupancy_from_image(values: np.ndarray, *, mode: str = "trinary", negate: b
                          occupied_thresh: float = 0.65, free_thresh: float = 0.196,
                          alpha: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``(occupied, free)`` boolean grids (rows, cols) from pixel values 0–255 (module doc)."""
+    if isinstance(values, np.ndarray) and values.dtype == np.uint8:
+        # one table for the 256 byte values: no float copy of a large image
+        occ_lut, free_lut = occupancy_from_image(np.arange(256.0), mode=mode, negate=negate,
+                                                 occupied_thresh=occupied_thresh,
+                                                 free_thresh=free_thresh)
+        occ, free = occ_lut[values], free_lut[values]
+        if alpha is not None:
+            occ &= alpha >= 1.0
+            free &= alpha >= 1.0
+        return occ, free
     v = np.asarray(values, dtype=float)
     if mode == "raw":
         p = v / 100.0
