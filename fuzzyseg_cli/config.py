@@ -320,6 +320,9 @@ class GridConfig:
     #   estimates (odometry only, at the scan period, growing box) are not converged
     reacquire_updates: int = 10  # -, after being unseen, converged again only after this many
     #   grid updates with an applied observation (a kidnapped robot's first fix may be wrong)
+    converged_max_outliers: float = 0.25  # -, not converged while more than this share of
+    #   the last lost_window observations were outliers (what the robot sees is not where
+    #   the belief puts it: kidnapped office robot, 47 cycles 4-5 m off without this)
     # --- resources
     max_memory: float = 0.0  # bytes, budget for the grid and its sensor model (0 = half of
     #   the machine's RAM): a larger grid is refused before it is allocated (--max-memory)
@@ -369,7 +372,7 @@ RANGES: dict[str, tuple[str | float, float]] = {
     **{f"grid.{n}": (0.0, 1.0) for n in (
         "obs_floor", "window_threshold", "bias_floor", "height_floor", "outlier_gate",
         "conflict_to_bias", "peak_threshold", "box_threshold", "reliability_threshold",
-        "rival_ratio", "cell_spread")},
+        "rival_ratio", "cell_spread", "converged_max_outliers")},
     "grid.height_floor": (POSITIVE, 1.0), "grid.peak_threshold": (POSITIVE, 1.0),
 }
 _ASCII_FLOAT = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?", re.ASCII)

@@ -141,20 +141,52 @@ def readings(log: Log, use_laser: bool, use_sonar: bool, cycle_rate: float
     """``(number of cycles, the cycles' readings)`` of ``log``: one cycle per laser scan,
     or every ``1 / cycle_rate`` s [Hz] over the log when it has no scans."""
     if log.scans is not None and len(log.scans):
-        stamps = np.asarray(log.scans.stamps_ns, dtype=np.int64)
+        stamps, scan_of = gap_cycles(np.asarray(log.scans.stamps_ns, dtype=np.int64))
     else:
         step = int(round(1e9 / cycle_rate))
         stamps = np.arange(log.start_ns, log.end_ns + 1, step, dtype=np.int64)
+        scan_of = np.full(len(stamps), -1)
     odom, odometer = interpolate_odometry(log.odom, stamps)
     feed = SonarFeed(log) if use_sonar else None
 
     def cycles() -> Iterator[Readings]:
         for i, t in enumerate(stamps):
+            k = scan_of[i]
             yield Readings(int(t), odom[i], float(odometer[i]),
-                           log.scans.ranges[i] if use_laser else None,
+                           log.scans.ranges[k] if use_laser and k >= 0 else None,
                            feed.until(int(t)) if feed is not None else None)
 
     return len(stamps), cycles()
+
+
+GAP_FACTOR = 1.5  # -, a pause between scans longer than this many scan periods is a gap
+UNSEEN_SCANS = 3  # -, unseen also needs this many median scan periods (or scans' travel)
+
+
+def gap_cycles(scan_stamps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cycle stamps [ns] and, per cycle, the index of its scan (-1: none).
+
+    One cycle per scan; inside a gap between scans (longer than ``GAP_FACTOR`` median scan
+    periods: a laser dropout) the cycles go on at the scan period without a scan, so that
+    estimates keep coming from odometry (docs/formats.md "Localization results").
+    """
+    n = len(scan_stamps)
+    if n < 3:
+        return scan_stamps, np.arange(n)
+    dt = np.diff(scan_stamps)
+    period = int(np.median(dt))
+    if period <= 0:
+        return scan_stamps, np.arange(n)
+    stamps, index = [scan_stamps[:1]], [np.zeros(1, np.int64)]
+    for k in np.flatnonzero(dt > GAP_FACTOR * period):
+        fill = np.arange(scan_stamps[k] + period, scan_stamps[k + 1] - period // 2, period)
+        stamps.append(fill)
+        index.append(np.full(len(fill), -1, np.int64))
+    stamps.append(scan_stamps[1:])
+    index.append(np.arange(1, n))
+    all_stamps, all_index = np.concatenate(stamps), np.concatenate(index)
+    order = np.argsort(all_stamps, kind="stable")
+    return all_stamps[order], all_index[order]
 
 
 class Localizer:
@@ -187,12 +219,22 @@ class Localizer:
         self._ref: np.ndarray | None = None  # odometric pose at the last grid update
         self._estimate: Estimate | None = None  # the estimate at the last grid update
         self._tracking = False  # a converged estimate has been reported
+        self._seen: tuple[int, float] | None = None  # (stamp ns, odometer m) at the last
+        #   update that applied an observation: the robot is "unseen" when either is far
+        self._reacquire = 0  # updates with applied observations still owed after a gap
+        self._last_good: Estimate | None = None  # the last finite estimate
+        self._last_scan_ns: int | None = None  # stamp of the last cycle with a scan
+        self._applied = 0  # observations the last update applied
+        # (ns, m) without an applied observation after which the robot is unseen; run()
+        # raises them for logs with sparse scans (corrected CARMEN logs: one per ~3 s, ~1 m)
+        self.unseen_limits = (gcfg.unseen_time * 1e9, gcfg.unseen_travel)
 
     def step(self, r: Readings) -> Estimate:
         """Take one cycle's readings; the estimate of the robot's pose in ``map`` now."""
         gcfg = self.config.grid
         if self.ring is not None and r.sonar is not None:
             r.sonar.into(self.ring)
+        self._after_gap(r)
         pending = np.zeros(3) if self._ref is None else relative(self._ref, r.odom)
         if self._ref is None or moved_enough(pending, gcfg):
             # Like AMCL, readings are processed only once the robot has moved or turned
@@ -202,6 +244,7 @@ class Localizer:
             if self._ref is not None:
                 predict(self.grid, pending, gcfg, self._window())
             obs = self._apply_observations(r.odom)
+            applied = self._applied  # observations applied this update
             # once a fix has been reported, the previous estimate moved by the odometry
             # breaks the ties of a plateau (grid/estimate.py, "Tracking")
             prior = compose(self._estimate.pose, pending) if self._tracking else None
@@ -221,7 +264,53 @@ class Localizer:
                                True, est.box_x, est.box_y, est.box_theta)
             self._tracking = self._tracking or est.converged
             self._estimate = est
-        return moved_estimate(self._estimate, pending)
+            self._note_seen(r, applied)
+        elif r.scan is not None and not self._unseen(r):
+            self._seen = (r.stamp_ns, self._seen[1])  # standing still in view: still seen
+        return self._guard(r, moved_estimate(self._estimate, pending))
+
+    # --- faults in the data (docs/formats.md "Localization results"): gaps, NaN guards
+    def _after_gap(self, r: Readings) -> None:
+        """The first scan after a laser gap longer than ``unseen_time``: the local map is
+        started afresh (its segments were placed by odometry that may not hold: kidnap)."""
+        if r.scan is None:
+            return
+        last, self._last_scan_ns = self._last_scan_ns, r.stamp_ns
+        if last is not None and r.stamp_ns - last > self.unseen_limits[0]:
+            self.local_map = fusion.LocalMap(self.config.fusion)
+
+    def _note_seen(self, r: Readings, applied: int) -> None:
+        """After an update: remember when an observation was last applied."""
+        if applied == 0:
+            return
+        if self._seen is None or self._unseen(r):
+            self._reacquire = self.config.grid.reacquire_updates if self._seen else 0
+        elif self._reacquire > 0:
+            self._reacquire -= 1
+        self._seen = (r.stamp_ns, r.odometer)
+
+    def _unseen(self, r: Readings) -> bool:
+        time_ns, travel = self.unseen_limits
+        return self._seen is None or (r.stamp_ns - self._seen[0] > time_ns
+                                      or r.odometer - self._seen[1] > travel)
+
+    def _guard(self, r: Readings, est: Estimate) -> Estimate:
+        """Never a NaN pose; not converged while the robot is unseen or being reacquired."""
+        if not (np.isfinite(est.pose).all() and np.isfinite(est.box_x).all()
+                and np.isfinite(est.box_y).all()):
+            if self._last_good is None:
+                raise FuzzysegError("the localization produced no finite estimate")
+            est = self._last_good
+        gcfg = self.config.grid
+        rejected = sum(self._recent) / max(len(self._recent), 1)
+        in_gap = self.laser is not None and r.scan is None  # a cycle without its scan
+        converged = (est.converged and not in_gap and not self._unseen(r)
+                     and self._reacquire == 0 and rejected <= gcfg.converged_max_outliers)
+        if converged != est.converged:
+            est = Estimate(est.pose, est.reliability, converged, est.box_x, est.box_y,
+                           est.box_theta)
+        self._last_good = est
+        return est
 
     def _window(self) -> tuple[int, int, int, int]:
         gcfg = self.config.grid
@@ -247,12 +336,15 @@ class Localizer:
         obs = clip_to_range(obs, gcfg.observation_range)
         if gcfg.strongest_first:
             obs = obs.select(np.argsort(-obs.k, kind="stable"))
+        n_applied = 0
         for j in range(len(obs)):
             window = self._window()
             _, applied = update(self.grid, self.observer.model(obs, j, window, self.grid), gcfg,
                                 window, gate=sum(self._recent) < gcfg.lost_after)
             self.outliers += not applied
+            n_applied += applied
             self._recent.append(not applied)
+        self._applied = n_applied
         return obs
 
     def run(self, log: Log, sensors: tuple[str, ...],
@@ -260,6 +352,13 @@ class Localizer:
         """Step through every cycle of ``log``; the run with its :class:`RunInfo`."""
         n, cycles = readings(log, self.laser is not None, self.ring is not None,
                              self.config.grid.cycle_rate)
+        if log.scans is not None and len(log.scans) > 2:
+            # unseen means a few scans' worth of time or travel without an applied observation
+            gcfg = self.config.grid
+            _, odometer = interpolate_odometry(log.odom, log.scans.stamps_ns)
+            self.unseen_limits = (
+                max(gcfg.unseen_time * 1e9, UNSEEN_SCANS * np.median(np.diff(log.scans.stamps_ns))),
+                max(gcfg.unseen_travel, UNSEEN_SCANS * float(np.median(np.diff(odometer)))))
         # /belief snapshots at most every snapshot_period, and within snapshot_budget_mb
         gcfg = self.config.grid
         period = max(gcfg.snapshot_period, (log.end_ns - log.start_ns) * 1e-9
