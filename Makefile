@@ -6,7 +6,7 @@ STAMP   := $(VENV)/.installed
 export NUMBA_CACHE_DIR ?= $(CURDIR)/.venv/numba-cache
 export MPLBACKEND ?= Agg
 
-.PHONY: install demo test test-fast bench paper lint clean
+.PHONY: install demo test test-fast fuzz bench paper lint clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -31,6 +31,13 @@ test: $(STAMP)
 # the unit and property tests only: no end-to-end CLI runs, no real-robot data (~1 min)
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -p no:cacheprovider -m "not slow and not realdata"
+
+# the readers fuzzed with 20 000 mutated inputs each (MCAP, CARMEN, line map, map YAML,
+# TOML: 100 000 in all), at low priority; only FuzzysegError may escape
+FUZZ_EXAMPLES ?= 20000
+fuzz: $(STAMP)
+	FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) nice -n 19 $(BIN)/python -m pytest -q -p no:cacheprovider \
+		tests/test_fuzz.py -s --hypothesis-show-statistics
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks.run

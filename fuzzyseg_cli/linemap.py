@@ -73,6 +73,59 @@ class LineMap:
                        pick(self.rho), pick(self.theta), pick(self.t_rho), pick(self.t_theta),
                        pick(self.k))
 
+    def merged(self, angle_tol: float = 1e-4, offset_tol: float = 1e-3,
+               gap_tol: float = 1e-3) -> LineMap:
+        """The map with collinear, touching or overlapping pieces of the same material
+        joined into one segment (a wall split into many pieces is one wall again); a fuzzy
+        map is returned unchanged. Tolerances: ``angle_tol`` [rad], ``offset_tol`` and
+        ``gap_tol`` [m]. The geometry is the same; the localizer's visibility index costs
+        per segment, so 100 000 pieces of 69 walls cost what 69 walls do."""
+        if self.is_fuzzy or len(self) < 2:
+            return self
+        d = self.ends - self.starts
+        length = np.hypot(d[:, 0], d[:, 1])
+        ok = length > 0
+        theta = np.mod(np.arctan2(d[:, 1], d[:, 0]), np.pi)  # direction, modulo π
+        normal = np.column_stack([-np.sin(theta), np.cos(theta)])
+        rho = (self.starts * normal).sum(axis=1)
+        mats = np.unique(self.materials, return_inverse=True)[1].reshape(-1)
+        key_t = np.round(theta / angle_tol).astype(np.int64)
+        key_r = np.round(rho / offset_tol).astype(np.int64)
+        along = np.column_stack([np.cos(theta), np.sin(theta)])
+        a = (self.starts * along).sum(axis=1)
+        b = (self.ends * along).sum(axis=1)
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        order = np.lexsort((lo, key_r, key_t, mats, ~ok))
+        keep_start, keep_end, keep_mat = [], [], []
+        i, n = 0, len(order)
+        while i < n:
+            k = order[i]
+            if not ok[k]:
+                keep_start.append(self.starts[k])
+                keep_end.append(self.ends[k])
+                keep_mat.append(self.materials[k])
+                i += 1
+                continue
+            j, top = i + 1, hi[k]
+            while (j < n and ok[order[j]] and mats[order[j]] == mats[k]
+                   and key_t[order[j]] == key_t[k] and key_r[order[j]] == key_r[k]
+                   and lo[order[j]] <= top + gap_tol):
+                top = max(top, hi[order[j]])
+                j += 1
+            if j == i + 1:
+                keep_start.append(self.starts[k])
+                keep_end.append(self.ends[k])
+            else:
+                base = self.starts[k] - a[k] * along[k]  # the line's point at 0 along it
+                keep_start.append(base + lo[k] * along[k])
+                keep_end.append(base + top * along[k])
+            keep_mat.append(self.materials[k])
+            i = j
+        if len(keep_start) == len(self):
+            return self
+        return LineMap(np.array(keep_start), np.array(keep_end), np.array(keep_mat),
+                       self.frame_id)
+
     def to_dict(self) -> dict:
         segs = []
         for i in range(len(self)):

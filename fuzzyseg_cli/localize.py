@@ -208,7 +208,8 @@ class Localizer:
         gcfg = config.grid
         check_grid(line_map, gcfg)  # refuse, before allocating, a grid beyond the budget
         self.grid = PossibilityGrid.ignorance(line_map, gcfg)
-        self.observer = Observer(self.grid, line_map, gcfg,
+        # a wall split into many pieces is indexed as one (the index costs per segment)
+        self.observer = Observer(self.grid, line_map.merged(), gcfg,
                                  laser_range=laser.range_max if laser is not None else None,
                                  sonar_range=sonar.max_range if sonar is not None else None)
         self.local_map = fusion.LocalMap(config.fusion)

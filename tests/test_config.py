@@ -46,3 +46,18 @@ def test_bad_toml_file(tmp_path):
         load_config(tmp_path / "missing.toml")
     with pytest.raises(FuzzysegError, match="cannot read config file"):
         load_config(tmp_path)  # a folder, not a file
+
+
+def test_every_default_is_within_its_range():
+    apply_overrides(Config(), Config().to_dict())
+
+
+@pytest.mark.parametrize("key, value, words", [
+    ("grid.obs_floor", 1.5, "must be >= 0 and <= 1"),
+    ("grid.cell_size", float("inf"), "not a finite number"),
+    ("laser.n_min", 1, "must be >= 2"),
+    ("sim.duration", 0, "must be > 0")])
+def test_out_of_range_parameters_name_the_range(key, value, words):
+    section, name = key.split(".")
+    with pytest.raises(FuzzysegError, match=words.replace("(", r"\(")):
+        apply_overrides(Config(), {section: {name: value}})

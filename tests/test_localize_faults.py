@@ -117,3 +117,17 @@ def test_odometry_jump_and_odd_stamps(office):
     t, err, conv, _ = _run(log)
     assert not (conv & (err > 0.3)).any()
     assert conv[t > 60].mean() > 0.5  # recovered after the jump
+
+
+def test_a_wall_split_into_pieces_is_indexed_as_one():
+    from fuzzyseg_cli.linemap import LineMap
+    t = np.linspace(0, 10, 1001)
+    pieces = LineMap(np.column_stack([t[:-1], np.zeros(1000)]),
+                     np.column_stack([t[1:], np.zeros(1000)]), ["wall"] * 1000)
+    other = LineMap([[0, 1], [5, 1], [0, 2]], [[4, 1], [9, 1], [3, 2.5]],
+                    ["wall", "wall", "glass"])
+    merged = pieces.merged()
+    assert len(merged) == 1
+    np.testing.assert_allclose(np.sort(np.r_[merged.starts[0, 0], merged.ends[0, 0]]), [0, 10],
+                               atol=1e-9)
+    assert len(other.merged()) == 3  # a 1 m gap, another line: kept apart
