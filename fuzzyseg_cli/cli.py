@@ -573,7 +573,8 @@ def report(results: tuple[str, ...], out: str | None, compare: tuple[str, ...], 
 @click.option("--json", "as_json", is_flag=True, help="Print as JSON.")
 @click.option("--check", is_flag=True,
               help="Also verify every chunk's CRC and the data section's (reads the whole file).")
-def info(log_path: str, as_json: bool, check: bool) -> None:
+@salvage_option
+def info(log_path: str, as_json: bool, check: bool, salvage: bool) -> None:
     """Topics, types, counts, duration and attachments of an MCAP file or ROS 2 bag.
 
     The summary's CRC is always checked; --check verifies every chunk too.
@@ -586,7 +587,7 @@ def info(log_path: str, as_json: bool, check: bool) -> None:
     """
     from .io.logs import log_info
 
-    data = log_info(log_path, check=check)
+    data = log_info(log_path, check=check, salvage=salvage)
     if as_json:
         click.echo(json.dumps(data, indent=1, default=str))
         return

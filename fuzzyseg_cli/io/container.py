@@ -152,8 +152,8 @@ class Bag:
     def verify(self, chunks: bool = True) -> None:
         """Check the file's integrity (CRCs) beyond what opening it checks."""
 
-    def dropped(self) -> tuple[int, list[str]]:
-        return 0, []
+    def dropped(self) -> tuple[int, int, list[str]]:
+        return 0, 0, []
 
     def close(self) -> None:
         pass
@@ -179,6 +179,7 @@ class McapFile:
         self.path = path
         self.salvage = salvage
         self.dropped_chunks = 0
+        self.dropped_messages = 0  # counted from the chunk indexes' message indexes
         self.dropped_ranges: list[str] = []
         self._seen_bad: set[int] = set()
         try:
@@ -281,6 +282,17 @@ class McapFile:
             self.dropped_chunks += 1
             self.dropped_ranges.append(span)
 
+    def _count_indexed(self, ci: object) -> int:
+        """Messages in the chunk of chunk index ``ci``, from its message index records."""
+        total = 0
+        for offset in ci.message_index_offsets.values():
+            try:
+                self.stream.seek(offset + 1 + 8 + 2)
+                total += struct.unpack("<I", self.stream.read(4))[0] // 16
+            except (OSError, struct.error):
+                pass
+        return total
+
     def _chunk_records(self, chunk: Chunk, key: int) -> list:
         try:
             return breakup_chunk(chunk, validate_crc=True)
@@ -356,10 +368,17 @@ class McapFile:
                 self.stream.seek(ci.chunk_start_offset + 1 + 8)
                 chunk = Chunk.read(ReadDataStream(self.stream))
             except Exception:  # noqa: BLE001 - a damaged chunk index or chunk header
+                before = self.dropped_chunks
                 self._bad_chunk(ci.chunk_start_offset, ci.message_start_time,
                                 ci.message_end_time, "cannot be read")
+                if self.dropped_chunks > before:
+                    self.dropped_messages += self._count_indexed(ci)
                 continue
-            for rec in self._chunk_records(chunk, ci.chunk_start_offset):
+            before = self.dropped_chunks
+            records = self._chunk_records(chunk, ci.chunk_start_offset)
+            if self.dropped_chunks > before:
+                self.dropped_messages += self._count_indexed(ci)
+            for rec in records:
                 if isinstance(rec, Message) and rec.channel_id in channel_ids:
                     yield rec.channel_id, rec.log_time, rec.data
 
@@ -479,9 +498,11 @@ class McapBag(Bag):
         for f in self.files:
             f.verify(chunks)
 
-    def dropped(self) -> tuple[int, list[str]]:
-        """Chunks skipped by --salvage: their number and time ranges."""
+    def dropped(self) -> tuple[int, int, list[str]]:
+        """Chunks skipped by --salvage: their number, messages in them (0: unknown, no
+        index) and time ranges."""
         return (sum(f.dropped_chunks for f in self.files),
+                sum(f.dropped_messages for f in self.files),
                 [r for f in self.files for r in f.dropped_ranges])
 
     def decode(self, raw: bytes, topic: str) -> object:

@@ -412,10 +412,11 @@ def _sonar_readings(stamps: list[int], frames: list[str], ranges: list[float],
 
 
 def _note_dropped(bag: Bag) -> None:
-    n, ranges = bag.dropped()
+    n, messages, ranges = bag.dropped()
     if ranges:
         shown = ", ".join(ranges[:5]) + (", ..." if len(ranges) > 5 else "")
-        warnings.warn(f"{bag.path}: --salvage skipped {n} damaged chunk(s) and their messages "
+        what = f"{messages} messages" if messages else "their messages"
+        warnings.warn(f"{bag.path}: --salvage skipped {n} damaged chunk(s) and {what} "
                       f"({shown})", stacklevel=3)
 
 
