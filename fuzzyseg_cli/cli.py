@@ -105,6 +105,11 @@ def _refuse_same(target: Path, *inputs: str | None) -> None:
         raise FuzzysegError(f"{target}: is a folder; give a file name for the output")
     if target.exists() and not target.is_file():
         raise FuzzysegError(f"{target}: not a regular file; give a file name for the output")
+    folder = target.absolute().parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not os.access(folder, os.W_OK | os.X_OK):  # a read-only folder or file system
+        raise FuzzysegError(f"{target}: cannot write (the folder {folder} is not writable)")
     for item in inputs:
         if not item or item == "-":
             continue
