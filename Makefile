@@ -36,7 +36,8 @@ test-fast: $(STAMP)
 # TOML: 100 000 in all), at low priority; only FuzzysegError may escape
 FUZZ_EXAMPLES ?= 20000
 fuzz: $(STAMP)
-	FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) nice -n 19 $(BIN)/python -m pytest -q -p no:cacheprovider \
+	FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) FUZZ_PROGRESS=$(CURDIR)/.venv/fuzz-progress.txt \
+		nice -n 19 $(BIN)/python -m pytest -q -p no:cacheprovider \
 		tests/test_fuzz.py -s --hypothesis-show-statistics
 
 bench: $(STAMP)

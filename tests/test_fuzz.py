@@ -89,7 +89,15 @@ def mutate(data: bytes, spec) -> bytes:
     return bytes(out[:cut] if cut is not None else out)
 
 
+COUNT = {"inputs": 0}
+PROGRESS = os.environ.get("FUZZ_PROGRESS")  # a file where `make fuzz` keeps its count
+
+
 def only_ours(call, *args, **kwargs):
+    COUNT["inputs"] += 1
+    if PROGRESS and COUNT["inputs"] % 500 == 0:
+        with open(PROGRESS, "w") as f:
+            f.write(f"{COUNT['inputs']} reader calls, no escape\n")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
