@@ -91,9 +91,9 @@ def _read_log(path: str, scan_topic: str, odom_topic: str, sonar_topic: str,
               base_frame: str, sensors: tuple[str, ...] = ("laser", "sonar"),
               salvage: bool = False):  # noqa: ANN202
     from .io.logs import read_log
-    # a sensor not used is not read: a million sonar messages cost nothing with --sensors laser
-    return read_log(path, scan_topic=scan_topic if "laser" in sensors else None,
-                    odom_topic=odom_topic,
+    # sonar not used is not read: a million sonar messages cost nothing with --sensors laser
+    # (scans are always read: their stamps are the cycles even of a sonar-only run)
+    return read_log(path, scan_topic=scan_topic, odom_topic=odom_topic,
                     sonar_topic=sonar_topic if "sonar" in sensors else None,
                     base_frame=base_frame, salvage=salvage)
 

@@ -110,7 +110,7 @@ def occupancy_from_image(values: np.ndarray, *, mode: str = "trinary", negate: b
                                                  occupied_thresh=occupied_thresh,
                                                  free_thresh=free_thresh)
         occ, free = occ_lut[values], free_lut[values]
-        if alpha is not None:
+        if alpha is not None and mode != "raw":  # as below: alpha counts in image modes
             occ &= alpha >= 1.0
             free &= alpha >= 1.0
         return occ, free

@@ -120,3 +120,16 @@ def test_a_log_of_one_scan_and_one_pose_reads(log_file, tmp_path):
     write_log(tmp_path / "one.mcap", one)
     back = read_log(tmp_path / "one.mcap")
     assert len(back.scans) == 1 and back.scans.ranges.flags.writeable
+
+
+@pytest.mark.parametrize("mode, negate", [("trinary", False), ("trinary", True),
+                                          ("scale", False), ("raw", False)])
+def test_8bit_maps_classify_like_the_float_path(mode, negate):
+    from fuzzyseg_cli.io.rosmap import occupancy_from_image
+    values = np.arange(256, dtype=np.uint8).reshape(16, 16)
+    alpha = np.ones((16, 16))
+    alpha[0, :4] = 0.5
+    a = occupancy_from_image(values, mode=mode, negate=negate, alpha=alpha)
+    b = occupancy_from_image(values.astype(float), mode=mode, negate=negate, alpha=alpha)
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
