@@ -3,6 +3,7 @@
 import struct
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -66,7 +67,10 @@ def test_corrupted_summary_or_footer_is_refused(log_file, tmp_path, where):
     bad = _flip(log_file, tmp_path / "bad.mcap", start + 40 if where == "summary" else foot + 12)
     with pytest.raises(FuzzysegError, match="summary|footer"):
         log_info(bad)
-    assert len(read_log(bad, salvage=True).scans) == len(read_log(log_file).scans)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a summary record no scan can read is noted
+        salvaged = read_log(bad, salvage=True)
+    assert len(salvaged.scans) == len(read_log(log_file).scans)
 
 
 def test_log_from_a_pipe(log_file):
