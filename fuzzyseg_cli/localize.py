@@ -138,8 +138,9 @@ class Readings:
 
 def readings(log: Log, use_laser: bool, use_sonar: bool, cycle_rate: float
              ) -> tuple[int, Iterator[Readings]]:
-    """``(number of cycles, the cycles' readings)`` of ``log``: one cycle per laser scan,
-    or every ``1 / cycle_rate`` s [Hz] over the log when it has no scans."""
+    """``(number of cycles, the cycles' readings)`` of ``log``: one cycle per laser scan
+    and cycles without a scan through gaps (:func:`gap_cycles`), or every
+    ``1 / cycle_rate`` s [Hz] over the log when it has no scans."""
     if log.scans is not None and len(log.scans):
         stamps, scan_of = gap_cycles(np.asarray(log.scans.stamps_ns, dtype=np.int64))
     else:
