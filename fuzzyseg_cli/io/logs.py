@@ -142,10 +142,20 @@ def _missing_topic(bag: Bag, what: str, topic: str, option: str) -> FuzzysegErro
                          f" (choose another with {option})")
 
 
-def read_log(path: str | Path, *, scan_topic: str | None = "/scan",
-             sonar_topic: str | None = "/sonar", odom_topic: str = "/odom",
-             ground_truth_topic: str | None = "/ground_truth",
-             base_frame: str = "base_link", salvage: bool = False) -> Log:
+def read_log(path: str | Path, **options: object) -> Log:
+    """Read a log: :func:`read_messages`, with a message whose fields do not match its type
+    (a damaged or foreign message definition in the file) as one :class:`FuzzysegError`."""
+    try:
+        return read_messages(path, **options)
+    except (AttributeError, TypeError, KeyError, IndexError, ValueError) as exc:
+        raise FuzzysegError(f"{path}: a message does not have the fields of its type (a "
+                            f"damaged or foreign message definition: {exc})") from None
+
+
+def read_messages(path: str | Path, *, scan_topic: str | None = "/scan",
+                  sonar_topic: str | None = "/sonar", odom_topic: str = "/odom",
+                  ground_truth_topic: str | None = "/ground_truth",
+                  base_frame: str = "base_link", salvage: bool = False) -> Log:
     """Read a log (our MCAP, a bare ``.mcap``, or a rosbag2 folder / ``.db3``) into a Log.
 
     Laser ranges outside ``[range_min, range_max]`` become NaN. Sensor mounts come from

@@ -137,3 +137,13 @@ def test_8bit_maps_classify_like_the_float_path(mode, negate):
     b = occupancy_from_image(values.astype(float), mode=mode, negate=negate, alpha=alpha)
     np.testing.assert_array_equal(a[0], b[0])
     np.testing.assert_array_equal(a[1], b[1])
+
+
+def test_a_damaged_message_definition_is_one_error(log_file, tmp_path):
+    """Found by `make fuzz`: a byte of the Transform definition changed ('rotation')."""
+    data = log_file.read_bytes()
+    i = data.index(b"Quaternion rotation")
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(data[:i + 11] + b"X" + data[i + 12:])
+    with pytest.raises(FuzzysegError):
+        read_log(bad, salvage=True)
