@@ -10,6 +10,7 @@ Reading and writing the JSON file is :mod:`fuzzyseg_cli.io.linemap`.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,6 +19,7 @@ from .errors import FuzzysegError
 
 FORMAT = "fuzzyseg.line_map/1"
 MATERIALS = ("wall", "glass", "dark")
+MAX_COORD = 1e6  # m, coordinates beyond this are refused (no building is 1000 km across)
 
 
 @dataclass
@@ -95,6 +97,59 @@ class LineMap:
                        pick(self.rho), pick(self.theta), pick(self.t_rho), pick(self.t_theta),
                        pick(self.k))
 
+    def merged(self, angle_tol: float = 1e-4, offset_tol: float = 1e-3,
+               gap_tol: float = 1e-3) -> LineMap:
+        """The map with collinear, touching or overlapping pieces of the same material
+        joined into one segment (a wall split into many pieces is one wall again); a fuzzy
+        map is returned unchanged. Tolerances: ``angle_tol`` [rad], ``offset_tol`` and
+        ``gap_tol`` [m]. The geometry is the same; the localizer's visibility index costs
+        per segment, so 100 000 pieces of 69 walls cost what 69 walls do."""
+        if self.is_fuzzy or len(self) < 2:
+            return self
+        d = self.ends - self.starts
+        length = np.hypot(d[:, 0], d[:, 1])
+        ok = length > 0
+        theta = np.mod(np.arctan2(d[:, 1], d[:, 0]), np.pi)  # direction, modulo π
+        normal = np.column_stack([-np.sin(theta), np.cos(theta)])
+        rho = (self.starts * normal).sum(axis=1)
+        mats = np.unique(self.materials, return_inverse=True)[1].reshape(-1)
+        key_t = np.round(theta / angle_tol).astype(np.int64)
+        key_r = np.round(rho / offset_tol).astype(np.int64)
+        along = np.column_stack([np.cos(theta), np.sin(theta)])
+        a = (self.starts * along).sum(axis=1)
+        b = (self.ends * along).sum(axis=1)
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        order = np.lexsort((lo, key_r, key_t, mats, ~ok))
+        keep_start, keep_end, keep_mat = [], [], []
+        i, n = 0, len(order)
+        while i < n:
+            k = order[i]
+            if not ok[k]:
+                keep_start.append(self.starts[k])
+                keep_end.append(self.ends[k])
+                keep_mat.append(self.materials[k])
+                i += 1
+                continue
+            j, top = i + 1, hi[k]
+            while (j < n and ok[order[j]] and mats[order[j]] == mats[k]
+                   and key_t[order[j]] == key_t[k] and key_r[order[j]] == key_r[k]
+                   and lo[order[j]] <= top + gap_tol):
+                top = max(top, hi[order[j]])
+                j += 1
+            if j == i + 1:
+                keep_start.append(self.starts[k])
+                keep_end.append(self.ends[k])
+            else:
+                base = self.starts[k] - a[k] * along[k]  # the line's point at 0 along it
+                keep_start.append(base + lo[k] * along[k])
+                keep_end.append(base + top * along[k])
+            keep_mat.append(self.materials[k])
+            i = j
+        if len(keep_start) == len(self):
+            return self
+        return LineMap(np.array(keep_start), np.array(keep_end), np.array(keep_mat),
+                       self.frame_id)
+
     def to_dict(self) -> dict:
         segs = []
         for i in range(len(self)):
@@ -131,7 +186,10 @@ def line_map_from_dict(data: object, source: str = "line map") -> LineMap:
             b = [float(v) for v in s["end"]]
             if len(a) != 2 or len(b) != 2:
                 raise ValueError
-        except (KeyError, TypeError, ValueError):
+            if not all(math.isfinite(v) and abs(v) < MAX_COORD for v in a + b):
+                raise FuzzysegError(f"{source}: segment {i} has a coordinate that is NaN, "
+                                    f"infinite or beyond {MAX_COORD:g} m")
+        except (KeyError, TypeError, ValueError, OverflowError):
             raise FuzzysegError(
                 f"{source}: segment {i} needs 'start' and 'end' as [x, y]") from None
         mat = s.get("material", "wall")
@@ -147,7 +205,11 @@ def line_map_from_dict(data: object, source: str = "line map") -> LineMap:
                 t_rho.append([float(v) for v in s["t_rho"]][:4])
                 t_theta.append([float(v) for v in s["t_theta"]][:4])
                 k.append(int(s.get("k", 1)))
-            except (KeyError, TypeError, ValueError):
+                if not all(math.isfinite(v) for v in [rho[-1], theta[-1], *t_rho[-1],
+                                                      *t_theta[-1]]) \
+                        or len(t_rho[-1]) != 4 or len(t_theta[-1]) != 4:
+                    raise ValueError
+            except (KeyError, TypeError, ValueError, OverflowError):
                 raise FuzzysegError(f"{source}: segment {i} has malformed fuzzy fields") from None
     m = LineMap(np.array(starts), np.array(ends), np.array(mats), str(data.get("frame_id", "map")))
     if fuzzy:

@@ -15,6 +15,7 @@ The walls are traced into lines by :mod:`fuzzyseg_cli.mapping`.
 
 from __future__ import annotations
 
+import math
 import os
 import re
 from dataclasses import dataclass
@@ -22,10 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..budget import check_pixels
 from ..errors import FuzzysegError
 from .files import read_yaml
 
 MAP_SAVER_UNKNOWN = 205  # -, the pixel value map_saver writes for unknown cells
+BYTES_PER_PIXEL = 8  # bytes at peak per pixel of an 8-bit map (image, masks, edge masks)
 
 
 # ----------------------------------------------------------------------------- reading
@@ -48,12 +51,15 @@ def _read_pgm(path: Path) -> np.ndarray:
     if magic not in (b"P5", b"P2") or width < 1 or height < 1 or not 0 < maxval < 65536:
         raise FuzzysegError(f"{path}: unsupported image format (only PGM P5/P2 and PNG)")
     count = width * height
+    check_pixels(count, BYTES_PER_PIXEL, str(path))
     if magic == b"P5":
         pos += 1  # one whitespace byte ends the header
         dtype = np.dtype(">u2") if maxval > 255 else np.dtype(np.uint8)
         raw = np.frombuffer(data, dtype=dtype, count=-1, offset=pos)
         if raw.size < count:
             raise FuzzysegError(f"{path}: PGM image is truncated ({raw.size} of {count} pixels)")
+        if dtype == np.uint8 and maxval == 255:  # kept as bytes: a 20000² map is 400 MB
+            return raw[:count].reshape(height, width)
         values = raw[:count].astype(float)
     else:
         try:
@@ -98,6 +104,16 @@ def occupancy_from_image(values: np.ndarray, *, mode: str = "trinary", negate: b
                          occupied_thresh: float = 0.65, free_thresh: float = 0.196,
                          alpha: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``(occupied, free)`` boolean grids (rows, cols) from pixel values 0–255 (module doc)."""
+    if isinstance(values, np.ndarray) and values.dtype == np.uint8:
+        # one table for the 256 byte values: no float copy of a large image
+        occ_lut, free_lut = occupancy_from_image(np.arange(256.0), mode=mode, negate=negate,
+                                                 occupied_thresh=occupied_thresh,
+                                                 free_thresh=free_thresh)
+        occ, free = occ_lut[values], free_lut[values]
+        if alpha is not None and mode != "raw":  # as below: alpha counts in image modes
+            occ &= alpha >= 1.0
+            free &= alpha >= 1.0
+        return occ, free
     v = np.asarray(values, dtype=float)
     if mode == "raw":
         p = v / 100.0
@@ -130,7 +146,9 @@ class RosMap:
 
 # ----------------------------------------------------------------------------- loading
 def _is_number(value: object) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
+    """A finite int or float (YAML's .inf and .nan are refused)."""
+    return (isinstance(value, int | float) and not isinstance(value, bool)
+            and math.isfinite(value) and abs(value) < 1e9)
 
 
 def read_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
@@ -144,10 +162,10 @@ def read_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
     if not isinstance(image, str) or not image:
         raise FuzzysegError(f"{path}: 'image' must be a file name")
     if not _is_number(res) or not res > 0:
-        raise FuzzysegError(f"{path}: 'resolution' must be a positive number [m/cell]")
+        raise FuzzysegError(f"{path}: 'resolution' must be a positive finite number [m/cell]")
     if (not isinstance(origin, list) or len(origin) not in (2, 3)
             or not all(_is_number(v) for v in origin)):
-        raise FuzzysegError(f"{path}: 'origin' must be [x, y, yaw]")
+        raise FuzzysegError(f"{path}: 'origin' must be [x, y, yaw], finite numbers")
     mode = str(meta.get("mode", "trinary"))
     if mode not in MAP_MODES:
         raise FuzzysegError(f"{path}: unsupported map mode {mode!r} ({', '.join(MAP_MODES)})")
@@ -155,9 +173,11 @@ def read_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
         negate = bool(int(float(meta.get("negate", 0))))  # type: ignore[arg-type]
         occ_t = float(meta.get("occupied_thresh", 0.65))  # type: ignore[arg-type]
         free_t = float(meta.get("free_thresh", 0.196))  # type: ignore[arg-type]
-    except (TypeError, ValueError):
+        if not (0.0 <= free_t <= 1.0 and 0.0 <= occ_t <= 1.0):
+            raise ValueError
+    except (TypeError, ValueError, OverflowError):
         raise FuzzysegError(f"{path}: 'negate', 'occupied_thresh' and 'free_thresh' must be "
-                            "numbers") from None
+                            "numbers (thresholds from 0 to 1)") from None
     image_path = Path(image) if Path(image).is_absolute() else path.parent / image
     values, alpha = _read_image(image_path)
     occupied, free = occupancy_from_image(values, mode=mode, negate=negate,
