@@ -316,15 +316,15 @@ def read_carmen(path: str | os.PathLike[str]) -> Log:
         raise FuzzysegError(f"{path}: cannot read CARMEN log ({exc.strerror or exc})") from None
     with fh:
         p = _parse(fh, str(path))
-    _check_stamps(path, p)
     kind = next((k for k in _LASER_KINDS if p.scans[k]), None)
     if not p.odom and kind is None:
         raise FuzzysegError(f"{path}: not a CARMEN log (no ODOM, FLASER, RLASER or ROBOTLASER1 "
                             "records)")
     scans = p.scans[kind] if kind else []
     unusable = _judge_stamps(scans)
-    if unusable:
+    if unusable:  # repeated, zero or negative stamps: file order is the time base
         _file_order_clock(p, scans)
+    _check_stamps(path, p)  # what is left must be time since the epoch
     time_base = (f"file order, one scan every {NOMINAL_SCAN_PERIOD:g} s ({unusable})"
                  if unusable else "logged stamps")
 
