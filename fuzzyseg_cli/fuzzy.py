@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from scipy import stats
 
 from .geometry import wrap_angle
+from .quantiles import Z_CORE, Z_SUPPORT, t_quantiles
 
 _EPS = 1e-12
 
@@ -36,10 +36,9 @@ def from_confidence(sigma: np.ndarray | float, dof: np.ndarray | float | None = 
     """
     sigma = np.asarray(sigma, dtype=float)
     if dof is None:
-        q1, q0 = stats.norm.ppf(0.84), stats.norm.ppf(0.975)
+        q1, q0 = Z_CORE, Z_SUPPORT
     else:
-        dof = np.maximum(np.asarray(dof, dtype=float), 1.0)
-        q1, q0 = stats.t.ppf(0.84, dof), stats.t.ppf(0.975, dof)
+        q1, q0 = t_quantiles(dof)
     return centred(q1 * sigma, q0 * sigma)
 
 

@@ -350,8 +350,24 @@ class McapBag(Bag):
         self.start_ns = min(starts, default=0)
         self.end_ns = max(ends, default=0)
         self.definitions = definitions
-        self.store, self.undecodable = typestore_from_definitions(
-            {k: v for k, v in definitions.items() if k})
+        self._definitions = {k: v for k, v in definitions.items() if k}
+        self._store: tuple[object, list[str]] | None = None
+
+    def _types(self) -> tuple[object, list[str]]:
+        # built on first use: listing a file (`fuzzyseg info`) decodes nothing
+        if self._store is None:
+            self._store = typestore_from_definitions(self._definitions)
+        return self._store
+
+    @property
+    def store(self) -> object:
+        """The type store of the file's embedded definitions."""
+        return self._types()[0]
+
+    @property
+    def undecodable(self) -> list[str]:
+        """Type names that neither the file nor ROS 2 Humble defines usably."""
+        return self._types()[1]
 
     def read_raw(self, topics: set[str]) -> Iterator[tuple[str, int, bytes]]:
         for topic in topics:

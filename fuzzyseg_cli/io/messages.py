@@ -10,12 +10,14 @@ type store for decoding.
 from __future__ import annotations
 
 import functools
+from typing import TYPE_CHECKING
 
 import numpy as np
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-from rosbags.typesys.store import Typestore
 
 from ..errors import FuzzysegError
+
+if TYPE_CHECKING:  # rosbags is imported on first use: `fuzzyseg info` needs none of it
+    from rosbags.typesys.store import Typestore
 
 FUZZY_SEGMENT = "fuzzyseg_msgs/msg/FuzzySegment"
 FUZZY_SEGMENT_ARRAY = "fuzzyseg_msgs/msg/FuzzySegmentArray"
@@ -80,6 +82,8 @@ float64[2] box_theta
 @functools.cache
 def typestore() -> Typestore:
     """The shared type store: ROS 2 Humble standard types plus ``fuzzyseg_msgs``."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
     store = get_typestore(Stores.ROS2_HUMBLE)
     types = {}
     for name, text in CUSTOM_MSGS.items():
@@ -108,6 +112,8 @@ def typestore_from_definitions(definitions: dict[str, str]) -> tuple[Typestore, 
     definitions when Humble knows them. Returns the store and the type names that could be
     decoded neither way.
     """
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
     store = get_typestore(Stores.EMPTY)
     fallback = typestore()
     unknown: list[str] = []

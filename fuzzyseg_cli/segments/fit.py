@@ -8,10 +8,10 @@ from typing import Any
 
 import numpy as np
 from numba import njit
-from scipy import stats
 
 from .. import fuzzy, geometry
 from ..geometry import wrap
+from ..quantiles import T_DOF_MAX, Z_CORE, Z_SUPPORT, t_table
 from ..records import FuzzySegments, Sensor
 
 _wrap = njit(cache=True, inline="always")(wrap)  # geometry.wrap, compiled for fit_group
@@ -103,14 +103,6 @@ def iterative_end_point_fit(points: np.ndarray, delta_max: float,
 # --------------------------------------------------------------------------------------
 # Fuzzy segments from points (docs/method.md §2)
 
-_T_DOF_MAX = 4096
-# Student-t quantiles for the 0.68 (core) and 0.95 (support) intervals, index = dof;
-# a table because scipy's ppf costs ~0.1 ms a call and the laser needs thousands a second
-_T_CORE = np.concatenate([[np.inf], stats.t.ppf(0.84, np.arange(1, _T_DOF_MAX + 1))])
-_T_SUPPORT = np.concatenate([[np.inf], stats.t.ppf(0.975, np.arange(1, _T_DOF_MAX + 1))])
-_Z_CORE, _Z_SUPPORT = float(stats.norm.ppf(0.84)), float(stats.norm.ppf(0.975))
-
-
 @njit(cache=True)
 def fit_group(xs: np.ndarray, ys: np.ndarray, i0: int, i1: int) -> tuple:
     """Eigenvector line fit of the points ``i0..i1`` (inclusive) of ``xs``, ``ys`` [m].
@@ -177,12 +169,13 @@ def t1_trapezoids(s: np.ndarray, k: np.ndarray, rho_floor: float = 0.0) -> np.nd
     shows; when positive its normal 0.68 / 0.95 trapezoid is added (⊕).
     """
     s = np.asarray(s, dtype=float)
-    dof = np.clip(np.asarray(k, dtype=np.int64) - 1, 1, _T_DOF_MAX)
-    v1 = _T_CORE[dof] * s
-    v0 = _T_SUPPORT[dof] * s
+    dof = np.clip(np.asarray(k, dtype=np.int64) - 1, 1, T_DOF_MAX)
+    t_core, t_support = t_table()
+    v1 = t_core[dof] * s
+    v0 = t_support[dof] * s
     if rho_floor > 0.0:
-        v1 = v1 + _Z_CORE * rho_floor
-        v0 = v0 + _Z_SUPPORT * rho_floor
+        v1 = v1 + Z_CORE * rho_floor
+        v0 = v0 + Z_SUPPORT * rho_floor
     return fuzzy.centred(v1, v0)
 
 
