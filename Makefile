@@ -3,7 +3,6 @@ PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
-export NUMBA_CACHE_DIR ?= $(CURDIR)/.venv/numba-cache
 export MPLBACKEND ?= Agg
 
 .PHONY: install demo test test-fast bench paper lint clean
@@ -12,6 +11,9 @@ $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[dev]'
+	@# compile the numeric kernels into the user cache folder once (~15 s of CPU), so that
+	@# the first real run does not (docs/formats.md "Caches")
+	$(BIN)/python -m fuzzyseg_cli.warmup
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -526,6 +526,7 @@ def main(argv: list[str] | None = None) -> int:
                 cold = work / f"cache-cold-{case.name}-{s.replace(',', '+')}"
                 shutil.rmtree(cold, ignore_errors=True)
                 r = run_fuzzyseg(case, s, work, cold)
+                shutil.copytree(cold, warm, dirs_exist_ok=True)  # what it compiled and built
                 first[s] = r["cpu_s"]
                 print(f"{case.name} fuzzyseg {s} first run (empty cache): {r['cpu_s']:.2f} s CPU",
                       flush=True)

@@ -134,7 +134,10 @@ def _read_log(path: str, scan_topic: str, odom_topic: str, sonar_topic: str,
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
 @click.version_option(__version__, prog_name="fuzzyseg")
-def cli() -> None:
+@click.option("--no-cache", is_flag=True,
+              help="Use no cache folder: compile the kernels and rebuild precomputed arrays "
+                   "in this run only (also FUZZYSEG_NO_CACHE=1).")
+def cli(no_cache: bool) -> None:
     """Mobile robot localization with fuzzy segments (Herrero-Pérez et al., 2013).
 
     \b
@@ -142,7 +145,25 @@ def cli() -> None:
       fuzzyseg simulate                          # office world, 180 s -> logs/office-seed0.mcap
       fuzzyseg localize logs/office-seed0.mcap   # -> logs/office-seed0.localized.mcap
       fuzzyseg report                            # every logs/**/*.localized.mcap -> logs/report/
+
+    \b
+    Compiled kernels and precomputed arrays are cached in $XDG_CACHE_HOME/fuzzyseg
+    (default ~/.cache/fuzzyseg; $FUZZYSEG_CACHE_DIR overrides it), at most
+    $FUZZYSEG_CACHE_MAX_MB (default 512) of arrays; `make install` fills it once.
     """
+    from .io.cache import configure
+
+    configure(use_cache=not no_cache)
+
+
+def _compile_notice(quiet: bool) -> None:
+    """One line on stderr when this run must compile the numeric kernels first."""
+    from .io.cache import compiled_code_cached
+
+    folder = os.environ.get("NUMBA_CACHE_DIR")
+    if not quiet and folder and not compiled_code_cached(Path(folder)):
+        click.echo("fuzzyseg: compiling the numeric kernels (once; later runs reuse them from "
+                   f"{folder})", err=True)
 
 
 @cli.command()
@@ -175,6 +196,7 @@ def simulate(world: str, duration: float | None, seed: int | None, route: str | 
     from .sim.worlds import load_world, world_name
 
     cfg = load_config(config_path, sets)
+    _compile_notice(quiet)
     sim = cfg.sim
     if duration is not None:
         if duration <= 0:
@@ -218,6 +240,7 @@ def segments(log_path: str, out: str | None, sensors: str | None, as_json: bool,
       fuzzyseg segments logs/office-seed0.mcap --sensors laser --out /tmp/seg.mcap
     """
     cfg = load_config(config_path, sets)
+    _compile_notice(quiet or as_json)
     import numpy as np
 
     from .io.segfile import write_segments
@@ -283,6 +306,7 @@ def map_cmd(log_path: str | None, poses: str, from_grid: str | None, sensors: st
     from .io.linemap import save_line_map
 
     cfg = load_config(config_path, sets)
+    _compile_notice(quiet)
     reference = None
     if from_grid:
         from .mapping import load_ros_map
@@ -439,6 +463,7 @@ def localize(log_paths: tuple[str, ...], map_path: str | None, sensors: str | No
             raise FuzzysegError(f"--initial-pose {initial_pose!r}: expected "
                                 "X,Y,THETA[,SIGMA_XY,SIGMA_THETA] (numbers)")
         start = tuple(start + [0.5, 0.26][len(start) - 3:])
+    _compile_notice(quiet or as_json)
     from .io.results import write_results
     from .localize import localize as run_localization
 

@@ -1,0 +1,230 @@
+"""On-disk caches in the user's cache folder: compiled kernels and precomputed arrays.
+
+Folder: ``$FUZZYSEG_CACHE_DIR``, else ``$XDG_CACHE_HOME/fuzzyseg``, else
+``~/.cache/fuzzyseg``; everything goes into a subfolder named after the fuzzyseg version,
+so a new version starts empty and :func:`prune` removes the other versions' folders.
+
+* **Arrays** (:func:`cached`): a named set of numpy arrays stored as ``KIND/KEY.npz`` under
+  a content-hash key (:func:`content_key` of everything the arrays are computed from).
+  Written to a temporary file in the same folder and renamed, so workers writing the same
+  entry at once each leave a complete file and a reader never sees half of one. After
+  each write the entries are pruned, least recently used first, to
+  ``$FUZZYSEG_CACHE_MAX_MB`` (default :data:`DEFAULT_MAX_MB`).
+* **Compiled code**: numba's cache (``cache=True`` kernels) goes to the ``numba``
+  subfolder: :func:`configure` sets ``NUMBA_CACHE_DIR`` (before numba is imported) unless
+  the user set it.
+
+No cache (``--no-cache``, ``FUZZYSEG_NO_CACHE=1``, or a folder that cannot be written, such
+as a read-only home) is not an error: arrays are computed every time and numba compiles
+into a temporary folder removed at exit.
+"""
+
+from __future__ import annotations
+
+import atexit
+import hashlib
+import os
+import shutil
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+
+DEFAULT_MAX_MB = 512.0  # MB of cached arrays kept (compiled code is not counted, ~20 MB)
+NUMBA_SUBDIR = "numba"
+
+_enabled: bool | None = None  # None: decided from the environment
+
+
+def enabled() -> bool:
+    """Whether caches are used: off with :func:`configure` ``(False)`` or
+    ``FUZZYSEG_NO_CACHE`` set to anything but ``""``/``0``."""
+    if _enabled is not None:
+        return _enabled
+    return os.environ.get("FUZZYSEG_NO_CACHE", "") in ("", "0")
+
+
+def base_dir() -> Path:
+    """The cache folder for every version (it may not exist)."""
+    env = os.environ.get("FUZZYSEG_CACHE_DIR")
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "fuzzyseg"
+
+
+def cache_dir() -> Path | None:
+    """This version's cache folder, created; ``None`` when caching is off or the folder
+    cannot be written."""
+    if not enabled():
+        return None
+    d = base_dir() / __version__
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return None
+    return d if os.access(d, os.W_OK | os.X_OK) else None
+
+
+def content_key(*parts: object) -> str:
+    """A SHA-256 hex key of ``parts``: arrays (dtype, shape, bytes), numbers, strings,
+    bytes, and lists, tuples and dicts of them (dict keys sorted)."""
+    h = hashlib.sha256()
+
+    def feed(p: object) -> None:
+        if isinstance(p, np.ndarray) or isinstance(p, np.generic):
+            a = np.ascontiguousarray(p)
+            h.update(f"A{a.dtype.str}{a.shape}".encode())
+            h.update(a.tobytes())
+        elif isinstance(p, bytes):
+            h.update(b"B%d:" % len(p) + p)
+        elif isinstance(p, str):
+            h.update(f"S{len(p)}:{p}".encode())
+        elif isinstance(p, bool | int | float) or p is None:
+            h.update(f"N{p!r};".encode())
+        elif isinstance(p, dict):
+            h.update(b"D")
+            for k in sorted(p, key=str):
+                feed(str(k))
+                feed(p[k])
+            h.update(b";")
+        elif isinstance(p, list | tuple):
+            h.update(b"L%d:" % len(p))
+            for q in p:
+                feed(q)
+        else:
+            raise TypeError(f"content_key: cannot hash a {type(p).__name__}")
+
+    for part in parts:
+        feed(part)
+    return h.hexdigest()
+
+
+def _entry(kind: str, key: str) -> Path | None:
+    d = cache_dir()
+    return None if d is None else d / kind / f"{key}.npz"
+
+
+def load(kind: str, key: str) -> dict[str, np.ndarray] | None:
+    """The arrays stored under ``kind``/``key``, or ``None`` (absent, unreadable, caching off)."""
+    path = _entry(kind, key)
+    if path is None or not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {name: data[name] for name in data.files}
+    except Exception:  # noqa: BLE001 - a damaged entry is a miss
+        return None
+    try:
+        os.utime(path)  # most recently used
+    except OSError:
+        pass
+    return arrays
+
+
+def store(kind: str, key: str, arrays: dict[str, np.ndarray]) -> bool:
+    """Store ``arrays`` under ``kind``/``key`` atomically, then prune; ``False`` when not stored."""
+    path = _entry(kind, key)
+    if path is None:
+        return False
+    tmp = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{key[:16]}.", suffix=".tmp", dir=path.parent)
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, **arrays)
+        os.replace(tmp, path)
+        tmp = None
+    except OSError:
+        return False
+    finally:
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+    prune()
+    return True
+
+
+def cached(kind: str, key: str, build: Callable[[], dict[str, np.ndarray]]
+           ) -> dict[str, np.ndarray]:
+    """The arrays under ``kind``/``key``; built with ``build()`` and stored on a miss."""
+    arrays = load(kind, key)
+    if arrays is None:
+        arrays = build()
+        store(kind, key, arrays)
+    return arrays
+
+
+def max_bytes() -> int:
+    """The size cap of the cached arrays [bytes] (``$FUZZYSEG_CACHE_MAX_MB``)."""
+    try:
+        mb = float(os.environ.get("FUZZYSEG_CACHE_MAX_MB", DEFAULT_MAX_MB))
+    except ValueError:
+        mb = DEFAULT_MAX_MB
+    return int(max(mb, 0.0) * 1e6)
+
+
+def prune(limit: int | None = None) -> None:
+    """Remove the other versions' folders and, of this version's arrays, the least
+    recently used until they total at most ``limit`` bytes (default :func:`max_bytes`)."""
+    d = cache_dir()
+    if d is None:
+        return
+    limit = max_bytes() if limit is None else limit
+    for other in d.parent.iterdir():
+        if other != d and other.is_dir() and not other.name.startswith("."):
+            shutil.rmtree(other, ignore_errors=True)
+    entries = []
+    for p in d.glob("*/*.npz"):
+        if p.parent.name == NUMBA_SUBDIR:
+            continue
+        try:
+            st = p.stat()
+        except OSError:
+            continue
+        entries.append((st.st_mtime, st.st_size, p))
+    total = sum(e[1] for e in entries)
+    for _, size, p in sorted(entries, key=lambda e: e[0]):
+        if total <= limit:
+            break
+        try:
+            p.unlink()
+            total -= size
+        except OSError:
+            pass
+
+
+def numba_dir() -> Path | None:
+    """Where numba's cache goes when :func:`configure` sets it (``None``: caching off)."""
+    d = cache_dir()
+    return None if d is None else d / NUMBA_SUBDIR
+
+
+def configure(use_cache: bool = True) -> Path | None:
+    """Decide the caches for this process; call before numba is imported.
+
+    Sets ``NUMBA_CACHE_DIR`` to :func:`numba_dir` unless the user set it; without a cache,
+    to a temporary folder removed at exit. Returns numba's cache folder.
+    """
+    global _enabled
+    _enabled = bool(use_cache) and enabled()
+    if os.environ.get("NUMBA_CACHE_DIR") and _enabled:
+        return Path(os.environ["NUMBA_CACHE_DIR"])
+    d = numba_dir()
+    if d is None:
+        d = Path(tempfile.mkdtemp(prefix="fuzzyseg-numba-"))
+        atexit.register(shutil.rmtree, d, ignore_errors=True)
+    os.environ["NUMBA_CACHE_DIR"] = str(d)
+    return d
+
+
+def compiled_code_cached(folder: Path | None) -> bool:
+    """Whether ``folder`` holds compiled kernels already (numba index files)."""
+    if folder is None or not folder.is_dir():
+        return False
+    return any(folder.rglob("*.nbi"))
