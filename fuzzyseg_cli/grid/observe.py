@@ -410,8 +410,10 @@ class Observer:
         """The band index for ``"laser"`` or ``"sonar"``, built on first use (a log without
         sonar never pays for the sonar's)."""
         if kind not in self._bands:
-            self._bands[kind] = build_band_index(self._grid, self._line_map, self.config, kind,
-                                                 self._ranges[kind])
+            from .bandcache import cached_band_index  # on disk, per map and parameters
+
+            self._bands[kind] = cached_band_index(self._grid, self._line_map, self.config, kind,
+                                                  self._ranges[kind])
         return self._bands[kind]
 
     def model(self, segs: FuzzySegments, i: int,
