@@ -25,7 +25,10 @@ included: the local map caps ``k`` when it fuses, which bounds the double counti
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 from .. import fuzzy
 from ..config import SonarSegmentConfig
@@ -51,45 +54,67 @@ def group_readings(points: np.ndarray, delta_max: float, gap: int, ang: float,
     pieces; over a baseline of ``δmax`` the noise is a few degrees, the chord's direction
     settles as the candidate grows, and a turn is still caught within ``δmax``.
     """
-    pts = np.asarray(points, dtype=float)
-    n = len(pts)
-    groups: list[np.ndarray] = []
+    pts = np.ascontiguousarray(points, dtype=float).reshape(-1, 2)
+    members, offsets = _group_walk(pts, float(delta_max), int(gap), float(ang), int(min_points),
+                                   bool(chord))
+    return [members[offsets[g]:offsets[g + 1]] for g in range(len(offsets) - 1)]
+
+
+_wrap = njit(cache=True, inline="always")(wrap)  # geometry.wrap, compiled for _group_walk
+
+
+@njit(cache=True)
+def _group_walk(pts: np.ndarray, delta_max: float, gap: int, ang: float, min_points: int,
+                chord: bool) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`group_readings` compiled: the groups' member indices one after another, and
+    the offsets (G + 1,) where each group starts."""
+    n = pts.shape[0]
+    d2 = delta_max * delta_max
+    out = np.empty(n, np.int64)  # each point is in at most one kept group
+    offsets = [0]
+    used = 0
+    members = np.empty(n, np.int64)
     i = 0
     while i < n - 1:
-        members = [i]
+        members[0] = i
+        m = 1
         outliers = 0
         prev_dir = 0.0
         for j in range(i + 1, n):
-            u = pts[members[-1]]
-            dx, dy = pts[j, 0] - u[0], pts[j, 1] - u[1]
-            ok = dx * dx + dy * dy < delta_max * delta_max
-            direction = np.arctan2(dy, dx)
-            if ok and len(members) >= 2:
+            u = members[m - 1]
+            dx, dy = pts[j, 0] - pts[u, 0], pts[j, 1] - pts[u, 1]
+            ok = dx * dx + dy * dy < d2
+            direction = math.atan2(dy, dx)
+            if ok and m >= 2:
                 if chord:
-                    p1, w = pts[members[0]], members[0]
-                    for v in members[::-1]:  # latest member at least δmax behind o_j
-                        if (pts[j, 0] - pts[v, 0]) ** 2 + (pts[j, 1] - pts[v, 1]) ** 2 \
-                                >= delta_max * delta_max:
+                    p1 = members[0]
+                    w = p1
+                    for q in range(m - 1, -1, -1):  # latest member at least δmax behind o_j
+                        v = members[q]
+                        if (pts[j, 0] - pts[v, 0]) ** 2 + (pts[j, 1] - pts[v, 1]) ** 2 >= d2:
                             w = v
                             break
-                    direction = np.arctan2(pts[j, 1] - pts[w, 1], pts[j, 0] - pts[w, 0])
-                    prev_dir = np.arctan2(u[1] - p1[1], u[0] - p1[0])
-                turn = wrap(direction - prev_dir)
+                    direction = math.atan2(pts[j, 1] - pts[w, 1], pts[j, 0] - pts[w, 0])
+                    prev_dir = math.atan2(pts[u, 1] - pts[p1, 1], pts[u, 0] - pts[p1, 0])
+                turn = _wrap(direction - prev_dir)
                 ok = abs(turn) < ang
             if ok:
-                members.append(j)
+                members[m] = j
+                m += 1
                 prev_dir = direction
                 outliers = 0
             else:
                 outliers += 1
                 if outliers > gap:
                     break
-        if len(members) >= min_points:
-            groups.append(np.array(members))
-            i = members[-1] + 1
+        if m >= min_points:
+            out[used:used + m] = members[:m]
+            used += m
+            offsets.append(used)
+            i = members[m - 1] + 1
         else:
             i += 1  # restart at i_next
-    return groups
+    return out[:used].copy(), np.array(offsets, dtype=np.int64)
 
 
 class SonarRing:

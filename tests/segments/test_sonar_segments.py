@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from fuzzyseg_cli.config import SonarSegmentConfig
 from fuzzyseg_cli.records import Sensor
@@ -87,3 +89,52 @@ def test_grouping_splits_at_a_corner_and_rejects_a_jump():
     pts[5] = (0.5, 2.0)
     groups = group_readings(pts, 0.35, 2, np.deg2rad(15), 4)
     assert len(groups) == 1 and 5 not in groups[0] and len(groups[0]) == 9
+
+
+def _walk_reference(pts, delta_max, gap, ang, min_points, chord=True):
+    """The grouping walk of docs/method.md §3.2 written plainly (the oracle of the kernel)."""
+    from fuzzyseg_cli.geometry import wrap
+
+    groups, i, n = [], 0, len(pts)
+    while i < n - 1:
+        members, outliers, prev_dir = [i], 0, 0.0
+        for j in range(i + 1, n):
+            u = pts[members[-1]]
+            dx, dy = pts[j, 0] - u[0], pts[j, 1] - u[1]
+            ok = dx * dx + dy * dy < delta_max * delta_max
+            direction = np.arctan2(dy, dx)
+            if ok and len(members) >= 2:
+                if chord:
+                    p1, w = pts[members[0]], members[0]
+                    for v in members[::-1]:
+                        if ((pts[j] - pts[v]) ** 2).sum() >= delta_max * delta_max:
+                            w = v
+                            break
+                    direction = np.arctan2(pts[j, 1] - pts[w, 1], pts[j, 0] - pts[w, 0])
+                    prev_dir = np.arctan2(u[1] - p1[1], u[0] - p1[0])
+                ok = abs(wrap(direction - prev_dir)) < ang
+            if ok:
+                members.append(j)
+                prev_dir, outliers = direction, 0
+            else:
+                outliers += 1
+                if outliers > gap:
+                    break
+        if len(members) >= min_points:
+            groups.append(members)
+            i = members[-1] + 1
+        else:
+            i += 1
+    return groups
+
+
+@settings(max_examples=60)
+@given(st.integers(0, 10_000), st.booleans(), st.integers(0, 3))
+def test_grouping_kernel_matches_the_plain_walk(seed, chord, gap):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 120))
+    steps = rng.normal(0.0, 1.0, (n, 2)) * 0.05 + np.array([0.1, 0.0])
+    steps[rng.random(n) < 0.1] *= 12.0  # jumps
+    pts = np.cumsum(steps, axis=0)
+    got = [list(g) for g in group_readings(pts, 0.35, gap, np.deg2rad(15), 4, chord)]
+    assert got == _walk_reference(pts, 0.35, gap, np.deg2rad(15), 4, chord)
