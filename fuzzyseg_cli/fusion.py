@@ -76,25 +76,31 @@ def _pair_geometry(segs: FuzzySegments, I: np.ndarray, J: np.ndarray,
         li, lj = segs.source[I] == Sensor.LASER, segs.source[J] == Sensor.LASER
         w1 = np.where(li & ~lj, 1.0, np.where(lj & ~li, 0.0, w1))
     phi = th1 + (1.0 - w1) * d
-    n = np.stack([np.cos(phi), np.sin(phi)], axis=-1)
-    u = np.stack([-n[:, 1], n[:, 0]], axis=-1)
-    s1 = np.stack([(segs.start[I] * u).sum(1), (segs.end[I] * u).sum(1)], axis=-1)
-    s2 = np.stack([(segs.start[J] * u).sum(1), (segs.end[J] * u).sum(1)], axis=-1)
-    lo = np.maximum(s1.min(1), s2.min(1))
-    hi = np.minimum(s1.max(1), s2.max(1))
+    cos_phi, sin_phi = np.cos(phi), np.sin(phi)
+    ux, uy = -sin_phi, cos_phi  # u = (−sin φ, cos φ), in columns (np.stack costs more here)
+    si, ei, sj, ej = segs.start[I], segs.end[I], segs.start[J], segs.end[J]
+    a1, b1 = si[:, 0] * ux + si[:, 1] * uy, ei[:, 0] * ux + ei[:, 1] * uy
+    a2, b2 = sj[:, 0] * ux + sj[:, 1] * uy, ej[:, 0] * ux + ej[:, 1] * uy
+    lo = np.maximum(np.minimum(a1, b1), np.minimum(a2, b2))
+    hi = np.minimum(np.maximum(a1, b1), np.maximum(a2, b2))
     sc = 0.5 * (lo + hi)
-    mid = 0.25 * (segs.start[I] + segs.end[I] + segs.start[J] + segs.end[J])
-    origin = mid + (sc - (mid * u).sum(1))[:, None] * u
+    mid = 0.25 * (si + ei + sj + ej)
+    along = sc - (mid[:, 0] * ux + mid[:, 1] * uy)
+    origin = np.empty_like(mid)
+    origin[:, 0] = mid[:, 0] + along * ux
+    origin[:, 1] = mid[:, 1] + along * uy
 
-    def offset(rho: np.ndarray, th: np.ndarray, s: np.ndarray | float) -> np.ndarray:
+    def line(rho: np.ndarray, th: np.ndarray) -> Callable[[np.ndarray | float], np.ndarray]:
         # point origin + s·u + t·n on the line x cos th + y sin th = rho, solved for t
-        return (rho - (origin[:, 0] * np.cos(th) + origin[:, 1] * np.sin(th))
-                - s * np.sin(th - phi)) / np.cos(th - phi)
+        base = rho - (origin[:, 0] * np.cos(th) + origin[:, 1] * np.sin(th))
+        slope, scale = np.sin(th - phi), np.cos(th - phi)
+        return lambda s: (base - s * slope) / scale
 
-    off1, off2 = offset(r1, th1, 0.0), offset(r2, theta2, 0.0)
+    offset1, offset2 = line(r1, th1), line(r2, theta2)
+    off1, off2 = offset1(0.0), offset2(0.0)
     half = 0.5 * np.abs(hi - lo)
-    sep = np.maximum(np.abs(offset(r1, th1, half) - offset(r2, theta2, half)),
-                     np.abs(offset(r1, th1, -half) - offset(r2, theta2, -half)))
+    sep = np.maximum(np.abs(offset1(half) - offset2(half)),
+                     np.abs(offset1(-half) - offset2(-half)))
     return _PairGeometry(theta2, phi, w1, origin, off1, off2, sep, lo - hi)
 
 

@@ -25,8 +25,13 @@ _EPS = 1e-12
 def centred(v1: np.ndarray | float, v0: np.ndarray | float) -> np.ndarray:
     """The centred trapezoid ``(-v0, -v1, v1, v0)`` from core and support half-widths."""
     v1 = np.asarray(v1, dtype=float)
-    v0 = np.maximum(np.asarray(v0, dtype=float), v1)
-    return np.stack(np.broadcast_arrays(-v0, -v1, v1, v0), axis=-1)
+    v0 = np.maximum(np.asarray(v0, dtype=float), v1)  # broadcast with v1
+    out = np.empty((*v0.shape, 4))  # filled column by column: cheaper than np.stack
+    out[..., 0] = -v0
+    out[..., 1] = -v1
+    out[..., 2] = v1
+    out[..., 3] = v0
+    return out
 
 
 def from_confidence(sigma: np.ndarray | float, dof: np.ndarray | float | None = None) -> np.ndarray:
