@@ -313,8 +313,9 @@ class GridConfig:
     cycle_rate: float = 10.0  # Hz, cycle rate when the log has no laser scans
     snapshot_period: float = 1.0  # s, at most one /belief snapshot per this period
     snapshot_budget_mb: float = 256.0  # MB, the /belief snapshots of a run hold at most about
-    #   this much: on a large floor the period is stretched (the Infinite Corridor's 4.8 M
-    #   cells at 1 s over 1,941 scans would have kept 37 GB)
+    #   this much (each cropped to where the belief has mass; past the budget every other one
+    #   is dropped and the period doubles: snapshots.py); the Infinite Corridor's 4.8 M cells
+    #   at 1 s over 1,941 scans would have kept 37 GB
 
 
 @dataclass

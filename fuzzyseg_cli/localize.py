@@ -65,6 +65,7 @@ from .segments import (
     sonar_ring,
 )
 from .segments.fit import transform_segments
+from .snapshots import SnapshotLog
 
 
 def clip_to_range(segs: FuzzySegments, radius: float) -> FuzzySegments:
@@ -263,11 +264,9 @@ class Localizer:
         """Step through every cycle of ``log``; the run with its :class:`RunInfo`."""
         n, cycles = readings(log, self.laser is not None, self.ring is not None,
                              self.config.grid.cycle_rate)
-        # /belief snapshots at most every snapshot_period, and within snapshot_budget_mb
-        gcfg = self.config.grid
-        period = max(gcfg.snapshot_period, (log.end_ns - log.start_ns) * 1e-9
-                     * self.grid.height.nbytes / max(gcfg.snapshot_budget_mb * 1e6, 1.0))
-        recorder = RunRecorder(n, period, self.started)
+        # /belief snapshots at most every snapshot_period, cropped, within snapshot_budget_mb
+        recorder = RunRecorder(n, self.config.grid.snapshot_period, self.started,
+                               self.config.grid.snapshot_budget_mb)
         for i, r in enumerate(cycles):
             recorder.begin()
             recorder.record(r.stamp_ns, self.step(r), self.grid)
@@ -282,20 +281,20 @@ class Localizer:
 
 class RunRecorder:
     """Collects a run's estimates, CPU time per cycle and belief snapshots (at most one per
-    ``snapshot_period`` [s]); the run's wall and CPU time count from ``started``."""
+    ``snapshot_period`` [s], cropped, ``snapshot_max_mb`` [MB] in all: :mod:`.snapshots`); the
+    run's wall and CPU time count from ``started``."""
 
     def __init__(self, cycles: int, snapshot_period: float,
-                 started: tuple[float, float] | None = None) -> None:
+                 started: tuple[float, float] | None = None,
+                 snapshot_max_mb: float = 64.0) -> None:
         self.stamps = np.zeros(cycles, dtype=np.int64)
         self.poses = np.zeros((cycles, 3))
         self.reliability = np.zeros(cycles)
         self.converged = np.zeros(cycles, dtype=bool)
         self.box_x, self.box_y, self.box_t = (np.zeros((cycles, 2)) for _ in range(3))
         self.cycle_cpu = np.zeros(cycles)
-        self.beliefs: list[BeliefSnapshot] = []
-        self.snapshot_period = snapshot_period
+        self._snapshots = SnapshotLog(snapshot_period, snapshot_max_mb)
         self._n = 0
-        self._last_snap: int | None = None
         self._c0 = 0.0
         self._wall0, self._cpu0 = started or (time.perf_counter(), time.process_time())
 
@@ -310,12 +309,14 @@ class RunRecorder:
         self.poses[i], self.reliability[i], self.converged[i] = est.pose, est.reliability, \
             est.converged
         self.box_x[i], self.box_y[i], self.box_t[i] = est.box_x, est.box_y, est.box_theta
-        if self._last_snap is None or stamp_ns - self._last_snap >= self.snapshot_period * 1e9:
-            self.beliefs.append(BeliefSnapshot(stamp_ns, grid.height.copy(), grid.cell_size,
-                                               grid.origin))
-            self._last_snap = stamp_ns
+        self._snapshots.offer(stamp_ns, grid.height, grid.cell_size, grid.origin)
         self.cycle_cpu[i] = time.process_time() - self._c0
         self._n += 1
+
+    @property
+    def beliefs(self) -> list[BeliefSnapshot]:
+        """The belief snapshots kept so far."""
+        return self._snapshots.snapshots
 
     def estimates(self) -> Estimates:
         n = self._n
