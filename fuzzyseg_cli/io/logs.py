@@ -206,10 +206,20 @@ def read_log(path: str | Path, *, scan_topic: str | None = "/scan",
         static_edges: list[tuple[str, str, np.ndarray]] = []
         tf_odom: list[tuple[int, str, np.ndarray]] = []
 
+        # pose tracks are decoded chunk by chunk as they are read, so that a long log's raw
+        # odometry and ground-truth messages are never all in memory at once
+        track_frames = {t: f for t, f in ((odom_topic, "odom"), (ground_truth_topic, "map"))
+                        if t in bulk and bag.topics[t] == ODOMETRY}
+        track_parts: dict[str, list[PoseTrack]] = {t: [] for t in track_frames}
         for topic, log_time, raw in bag.read_raw(wanted):
             if topic in bulk:
-                bulk[topic][0].append(log_time)
-                bulk[topic][1].append(raw)
+                times, raws = bulk[topic]
+                times.append(log_time)
+                raws.append(raw)
+                if topic in track_frames and len(raws) >= TRACK_CHUNK:
+                    track_parts[topic].append(_decode_track(bag, topic, bulk, others,
+                                                            track_frames[topic], base_frame))
+                    bulk[topic] = ([], [])
                 continue
             msg = bag.decode(raw, topic)
             if topic == "/tf_static":
@@ -243,15 +253,24 @@ def read_log(path: str | Path, *, scan_topic: str | None = "/scan",
         sonar = None
         if use_sonar and bulk[sonar_topic][1]:
             sonar = _decode_sonar(bag, sonar_topic, *bulk[sonar_topic], tree, mount)
+        for topic, parts in track_parts.items():  # the rest of each chunked track
+            if bulk[topic][1] or not parts:
+                parts.append(_decode_track(bag, topic, bulk, others, track_frames[topic],
+                                           base_frame))
         if odom_in_tf:
             odom_track = odom_from_tf(bag.path, tf_odom, tree, base_frame)
+        elif odom_topic in track_parts:
+            odom_track = _join_tracks(track_parts[odom_topic])
         else:
             odom_track = _decode_track(bag, odom_topic, bulk, others, "odom", base_frame)
         if len(odom_track) == 0:
             raise FuzzysegError(f"{bag.path}: the odometry has no messages")
         ground_truth = None
         if use_gt:
-            ground_truth = _decode_track(bag, ground_truth_topic, bulk, others, "map", base_frame)
+            ground_truth = (_join_tracks(track_parts[ground_truth_topic])
+                            if ground_truth_topic in track_parts else
+                            _decode_track(bag, ground_truth_topic, bulk, others, "map",
+                                          base_frame))
             ground_truth = ground_truth if len(ground_truth) else None
         line_map = None
         data = bag.attachment(MAP_ATTACHMENT)
@@ -379,6 +398,23 @@ def _decode_track(bag: Bag, topic: str, bulk: dict[str, tuple[list[int], list[by
     for log_time, msg in msgs:
         builder.add(msg, log_time)
     return builder.track(frame_id, child)
+
+
+def _join_tracks(parts: list[PoseTrack]) -> PoseTrack:
+    """One track from tracks decoded chunk by chunk (file order), stably sorted by stamp as
+    the whole track would have been; velocities zero where a chunk had none (all zero)."""
+    if len(parts) == 1:
+        return parts[0]
+    stamps = np.concatenate([p.stamps_ns for p in parts])
+    poses = np.concatenate([p.poses for p in parts])
+    vel = None
+    if any(p.velocities is not None for p in parts):
+        vel = np.concatenate([p.velocities if p.velocities is not None
+                              else np.zeros((len(p), 2)) for p in parts])
+    order = np.argsort(stamps, kind="stable")
+    first = parts[0]
+    return PoseTrack(stamps[order], poses[order], first.frame_id, first.child_frame_id,
+                     None if vel is None else vel[order])
 
 
 def _laser_scans(path: Path, stamps: list[int], ranges: list[np.ndarray],
