@@ -430,33 +430,42 @@ def summarize(name: str, runs: list[dict]) -> dict:
             "cpu_min": min(r["cpu_s"] for r in runs), "cpu_max": max(r["cpu_s"] for r in runs),
             "wall_s": median_of(runs, "wall_s"), "rss_mb": median_of(runs, "rss_mb"),
             "locked": len(locked), "lock_s": median_of(locked, "lock_s"),
+            "cpu_locked": median_of(locked, "cpu_s"),
+            "converged_s": median_of(runs, "converged_s"),
             "converged": sum(bool(r.get("converged")) for r in runs),
             "pos_mean": median_of(locked, "pos_mean"), "pos_max": median_of(locked, "pos_max"),
             "head_mean": median_of(locked, "head_mean"),
             "failed": sum(r["status"] != 0 for r in runs)}
 
 
-def table(rows: list[dict], mrpt_cpu: dict[str, float]) -> str:
+def table(rows: list[dict], mrpt_cpu: dict[str, float],
+          mrpt_locked_cpu: dict[str, float] | None = None) -> str:
     head = ("| log | tool | sensors | CPU [s] median (min–max) | first run CPU [s] | wall [s] | "
-            "max RSS [MB] | locked (converged flag) | locked at [s] | position error mean / "
-            "max [m] | heading error mean [°] | MRPT ÷ fuzzyseg CPU |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|---|\n")
+            "max RSS [MB] | locked (converged flag) | locked at [s] | converged at [s] | "
+            "position error mean / max [m] | heading error mean [°] | MRPT ÷ fuzzyseg CPU "
+            "(MRPT's locked runs only) |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
     body = []
+    locked_cpu = mrpt_locked_cpu or {}
     for r in rows:
-        ratio = (mrpt_cpu.get(r["log"], math.nan) / r["cpu_s"]) if r["tool"] == "fuzzyseg" \
-            else math.nan
+        ratio, ratio_locked = math.nan, math.nan
+        if r["tool"] == "fuzzyseg":
+            ratio = mrpt_cpu.get(r["log"], math.nan) / r["cpu_s"]
+            ratio_locked = locked_cpu.get(r["log"], math.nan) / r["cpu_s"]
         conv = (f"{r['locked']}/{r['runs']} ({r['converged']}/{r['runs']})"
                 if r["tool"] == "fuzzyseg" else f"{r['locked']}/{r['runs']}")
         body.append(
             f"| {r['log']} | {r['tool']} | {r['sensors']} | {_f(r['cpu_s'])} "
             f"({_f(r['cpu_min'])}–{_f(r['cpu_max'])}) | {_f(r.get('first_cpu_s'))} | "
             f"{_f(r['wall_s'])} | {_f(r['rss_mb'], '.0f')} | {conv} | {_f(r['lock_s'], '.1f')} | "
+            f"{_f(r['converged_s'], '.1f')} | "
             f"{_f(r['pos_mean'], '.3f')} / {_f(r['pos_max'], '.2f')} | "
-            f"{_f(r['head_mean'], '.2f')} | {_f(ratio)} |")
+            f"{_f(r['head_mean'], '.2f')} | {_f(ratio)} ({_f(ratio_locked)}) |")
     return head + "\n".join(body) + "\n"
 
 
-def render(rows: list[dict], mrpt_cpu: dict[str, float], meta: dict) -> str:
+def render(rows: list[dict], mrpt_cpu: dict[str, float], meta: dict,
+           mrpt_locked_cpu: dict[str, float] | None = None) -> str:
     return "\n".join([
         "# fuzzyseg against MRPT `pf-localization`\n",
         f"Written by `python -m benchmarks.bench_peer {meta['argv']}` on {meta['date']} "
@@ -467,7 +476,7 @@ def render(rows: list[dict], mrpt_cpu: dict[str, float], meta: dict) -> str:
         "are interleaved so that the ratios suffer less.**\n",
         f"fuzzyseg {meta['fuzzyseg']}; MRPT {meta['mrpt']}.\n",
         "## Results\n",
-        table(rows, mrpt_cpu),
+        table(rows, mrpt_cpu, mrpt_locked_cpu),
         "* **CPU**: user + sys of the whole process (`os.wait4`): all of `fuzzyseg localize` "
         "(imports, reading the log, writing the default outputs: estimates, belief "
         "snapshots), and `pf-localization` alone (the converters run once beforehand, "
@@ -479,8 +488,10 @@ def render(rows: list[dict], mrpt_cpu: dict[str, float], meta: dict) -> str:
         "the locked runs); errors are over the scans from there on (medians over the locked "
         "runs). For fuzzyseg the count of runs whose own `converged` flag was raised is in "
         "parentheses. MRPT has no such flag.",
+        "* **converged at**: fuzzyseg's own flag (median over runs); for MRPT the lock time.",
         "* **MRPT ÷ fuzzyseg CPU**: MRPT's median CPU over fuzzyseg's, same log; above 1 "
-        "fuzzyseg is faster.\n",
+        "fuzzyseg is faster. In parentheses: MRPT's median over its locked runs only (a "
+        "wrong lock keeps KLD at many particles and costs MRPT several times more CPU).\n",
         "## How each tool is run\n",
         "```sh\n" + "\n".join(meta["commands"]) + "\n```\n",
         __doc__.split("How MRPT is fed")[1].split("    python -m")[0].strip() + "\n",
@@ -514,6 +525,7 @@ def main(argv: list[str] | None = None) -> int:
     warm = work / "cache-warm"
     rows: list[dict] = []
     mrpt_cpu: dict[str, float] = {}
+    mrpt_locked_cpu: dict[str, float] = {}
     commands = ["fuzzyseg localize LOG.mcap [--map MAP --config CFG] --sensors S --out "
                 "RES.mcap --quiet", "carmen2rawlog -q -w -i LOG.carmen.log -o LOG.rawlog",
                 f"image2gridmap -w -i MAP.png -r {MAP_RES} --px PX --py PY -o MAP.gridmap.gz",
@@ -556,6 +568,7 @@ def main(argv: list[str] | None = None) -> int:
             row = summarize(case.name, mrpt_runs)
             rows.append(row)
             mrpt_cpu[case.name] = row["cpu_s"]
+            mrpt_locked_cpu[case.name] = row["cpu_locked"]
             if row["failed"]:
                 notes.append(f"{case.name}: {row['failed']} MRPT run(s) exited non-zero.")
     from fuzzyseg_cli import __version__
@@ -569,9 +582,9 @@ def main(argv: list[str] | None = None) -> int:
             "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
             "machine": f"{os.cpu_count()} cores, shared", "runs": args.runs,
             "fuzzyseg": __version__, "mrpt": mrpt_version, "commands": commands, "notes": notes}
-    text = table(rows, mrpt_cpu)
+    text = table(rows, mrpt_cpu, mrpt_locked_cpu)
     print(text)
-    Path(args.out).write_text(render(rows, mrpt_cpu, meta))
+    Path(args.out).write_text(render(rows, mrpt_cpu, meta, mrpt_locked_cpu))
     (Path(args.out).with_suffix(".json")).write_text(json.dumps(rows, indent=1, default=str))
     print(f"wrote {args.out}")
     tmp.cleanup()
