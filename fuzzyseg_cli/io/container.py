@@ -290,8 +290,10 @@ class McapFile:
             return
         topics = [self.channels[c].topic for c in channel_ids]
         try:
-            for _, channel, m in self.reader.iter_messages(topics=topics,
-                                                           log_time_order=ordered):
+            # in log-time order (ties in file order): `mcap` then decompresses one chunk at a
+            # time; without the order it decompresses every chunk before the first message
+            # (a whole log in memory)
+            for _, channel, m in self.reader.iter_messages(topics=topics, log_time_order=True):
                 yield channel.id, m.log_time, m.data
         except (McapError, ValueError, EOFError) as exc:
             raise FuzzysegError(f"{self.path}: damaged MCAP file ({exc})") from None
