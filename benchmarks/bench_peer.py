@@ -468,6 +468,7 @@ def render(rows: list[dict], mrpt_cpu: dict[str, float], meta: dict,
            mrpt_locked_cpu: dict[str, float] | None = None) -> str:
     return "\n".join([
         "# fuzzyseg against MRPT `pf-localization`\n",
+        *([f"**{meta['note']}**\n"] if meta.get("note") else []),
         f"Written by `python -m benchmarks.bench_peer {meta['argv']}` on {meta['date']} "
         f"({meta['machine']}); every figure below was measured by that run. "
         f"{meta['runs']} repetitions per tool, interleaved (fuzzyseg laser, fuzzyseg laser + "
@@ -507,6 +508,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default=str(DOC), help="Markdown file [docs/peer-benchmark.md].")
     p.add_argument("--no-first", action="store_true", help="Skip the empty-cache first runs.")
     p.add_argument("--no-mrpt", action="store_true", help="fuzzyseg only.")
+    p.add_argument("--note", default="", help="A line to put at the top of the document.")
     args = p.parse_args(argv)
     names = [n.strip() for n in args.logs.split(",") if n.strip()]
     notes: list[str] = []
@@ -581,7 +583,8 @@ def main(argv: list[str] | None = None) -> int:
     meta = {"argv": " ".join(argv if argv is not None else sys.argv[1:]),
             "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
             "machine": f"{os.cpu_count()} cores, shared", "runs": args.runs,
-            "fuzzyseg": __version__, "mrpt": mrpt_version, "commands": commands, "notes": notes}
+            "fuzzyseg": __version__, "mrpt": mrpt_version, "commands": commands, "notes": notes,
+            "note": args.note}
     text = table(rows, mrpt_cpu, mrpt_locked_cpu)
     print(text)
     Path(args.out).write_text(render(rows, mrpt_cpu, meta, mrpt_locked_cpu))
