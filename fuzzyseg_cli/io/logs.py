@@ -45,6 +45,7 @@ from .messages import (
 from .tf import matrix, odom_from_tf, planar, transform_msg, tree_from, turn_upright
 
 MAP_ATTACHMENT = "map.json"
+TRACK_CHUNK = 4096  # odometry messages decoded at a time while a log is read
 
 
 def add_track(out: McapOut, topic: str, track: PoseTrack) -> None:
