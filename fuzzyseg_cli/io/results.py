@@ -226,12 +226,14 @@ def write_results(path: str | Path, run: LocalizationRun, odom: PoseTrack | None
                         box_theta=np.asarray(est.box_theta[i], dtype=np.float64))
             out.add("/localization", LOCALIZATION_STATE, state, stamp)
             out.add("/localization/markers", MARKER_ARRAY, box_markers_msg(est, i), stamp)
+        frame = _belief_frame(run.beliefs)
         for b in run.beliefs:
-            rows, cols = b.heights.shape
-            data = np.clip(np.rint(np.nan_to_num(b.heights) * 100.0), 0, 100).astype(np.int8)
+            heights, (x0, y0) = _in_frame(b, frame)
+            rows, cols = heights.shape
+            data = np.clip(np.rint(np.nan_to_num(heights) * 100.0), 0, 100).astype(np.int8)
             info = new("nav_msgs/msg/MapMetaData", map_load_time=ros_time(b.stamp_ns),
                        resolution=float(b.resolution), width=cols, height=rows,
-                       origin=pose_msg(b.origin[0], b.origin[1], 0.0))
+                       origin=pose_msg(x0, y0, 0.0))
             grid = new(OCCUPANCY_GRID, header=header_msg(b.stamp_ns, "map"), info=info,
                        data=data.reshape(-1))
             out.add("/belief", OCCUPANCY_GRID, grid, int(b.stamp_ns))
@@ -243,6 +245,32 @@ def write_results(path: str | Path, run: LocalizationRun, odom: PoseTrack | None
     stream = () if inputs is None else _input_stream(inputs, input_topics)
     write_mcap(path, fill, attachments, {RUN_METADATA: run.run_info.to_metadata()}, start,
                stream)
+
+
+def _belief_frame(beliefs: list[BeliefSnapshot]) -> tuple[float, float, int, int] | None:
+    """One origin (x, y) [m] and shape (rows, cols) holding every snapshot of a run (they
+    may be cropped to where the mass is): ``/belief`` keeps one frame per file."""
+    if not beliefs:
+        return None
+    res = float(beliefs[0].resolution)
+    x0 = min(b.origin[0] for b in beliefs)
+    y0 = min(b.origin[1] for b in beliefs)
+    cols = max(int(round((b.origin[0] - x0) / res)) + b.heights.shape[1] for b in beliefs)
+    rows = max(int(round((b.origin[1] - y0) / res)) + b.heights.shape[0] for b in beliefs)
+    return x0, y0, rows, cols
+
+
+def _in_frame(b: BeliefSnapshot, frame: tuple[float, float, int, int]
+              ) -> tuple[np.ndarray, tuple[float, float]]:
+    """Snapshot ``b``'s heights padded (with 0) into ``frame``, and the frame's origin."""
+    x0, y0, rows, cols = frame
+    r = int(round((b.origin[1] - y0) / b.resolution))
+    c = int(round((b.origin[0] - x0) / b.resolution))
+    if (r, c) == (0, 0) and b.heights.shape == (rows, cols):
+        return b.heights, (x0, y0)
+    out = np.zeros((rows, cols), np.float32)
+    out[r:r + b.heights.shape[0], c:c + b.heights.shape[1]] = b.heights
+    return out, (x0, y0)
 
 
 def read_results(path: str | Path, with_beliefs: bool = True) -> LocalizationRun:
