@@ -314,8 +314,9 @@ class GridConfig:
     cycle_rate: float = 10.0  # Hz, cycle rate when the log has no laser scans
     snapshot_period: float = 1.0  # s, at most one /belief snapshot per this period
     snapshot_budget_mb: float = 256.0  # MB, the /belief snapshots of a run hold at most about
-    #   this much: on a large floor the period is stretched (the Infinite Corridor's 4.8 M
-    #   cells at 1 s over 1,941 scans would have kept 37 GB)
+    #   this much (each cropped to where the belief has mass; past the budget every other one
+    #   is dropped and the period doubles: snapshots.py); the Infinite Corridor's 4.8 M cells
+    #   at 1 s over 1,941 scans would have kept 37 GB
     unseen_time: float = 1.0  # s, no applied observation for longer than this: the robot is
     unseen_travel: float = 0.5  # m, ... or for more odometric travel than this: unseen, its
     #   estimates (odometry only, at the scan period, growing box) are not converged
