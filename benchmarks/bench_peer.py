@@ -71,7 +71,6 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "peer-benchmark.md"
 INTEL_LOG = "carmen/intel-corrected.log.gz"
-INTEL_CONFIG = ROOT / "docs" / "configs" / "intel.toml"
 MRPT_TOOLS = ("pf-localization", "carmen2rawlog", "image2gridmap")
 MAP_RES = 0.05  # m per pixel of MRPT's map
 MAP_MARGIN = 1.0  # m of free space around the line map's box
@@ -328,7 +327,7 @@ def prepare(name: str, work: Path, data: Path | None, with_mrpt: bool) -> Case |
             print("bench_peer: intel skipped: no datasets folder with " + INTEL_LOG)
             return None
         map_json = work / "intel.map.json"
-        cfg = ["--config", str(INTEL_CONFIG)] if INTEL_CONFIG.is_file() else []
+        cfg: list[str] = []  # the defaults serve every log
         if not log_path.exists():
             subprocess.run([fuzzyseg_bin(), "import", "carmen", str(data / INTEL_LOG), "--out",
                             str(log_path), "--quiet"], check=True)

@@ -846,7 +846,7 @@ def params(config_path: str | None, sets: tuple[str, ...]) -> None:
     \b
     Examples:
       fuzzyseg params > my.toml
-      fuzzyseg params --set grid.cell_size=0.05 --config docs/configs/intel.toml
+      fuzzyseg params --set grid.cell_size=0.05 --config my.toml
     """
     cfg = load_config(config_path, sets)
     for section, values in cfg.to_dict().items():

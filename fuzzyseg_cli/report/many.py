@@ -1,7 +1,7 @@
 """The report on many runs: a table with one row per run, summary statistics over the runs,
 and one figure of their distributions (``runs.png``) instead of per-run panels.
 
-The records are the CONTRACT run records of :func:`metrics.run_metrics` (docs/formats.md,
+The records are the run records of :func:`metrics.run_metrics` (docs/formats.md,
 "Reports"); a metric missing from a run (no ground truth, never converged) is left out of
 that metric's statistics, and the statistics say over how many runs each is taken.
 """
