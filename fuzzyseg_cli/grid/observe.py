@@ -64,6 +64,11 @@ class BandIndex:
     rho_extra: np.ndarray  # (S, 4) map t_rho (zeros for a plain map)
     theta_extra: np.ndarray  # (S, 2) map heading core/support half-widths [rad]
 
+    def arrays(self) -> tuple:
+        """Every array, in the order the sensor-model kernel unpacks them."""
+        return (self.off, self.cell, self.dist, self.side, self.phi, self.start, self.unit,
+                self.length, self.bbox, self.rho_extra, self.theta_extra)
+
 
 @dataclass
 class SensorModel:
@@ -293,11 +298,22 @@ def build_band_index(grid: PossibilityGrid, line_map: LineMap, config: GridConfi
 
 
 @njit(cache=True)
-def _sensor_model(off, cell, dist, side, phi, start, unit, length, bbox, rho_extra, theta_extra,
-                  x0, y0, cs, cols, rho_o, theta_o, tr, k_th, s_th, ends_b, margin,
-                  s_h, s_c, s_k, s_s, s_low, touched, r0, r1, c0, c1,
-                  off_x, off_y, spread, two, s_h2, s_c2, s_k2, s_s2):  # noqa: ANN001, ANN202
-    """Fill the scratch arrays with the union over map segments; returns the touched count."""
+def _sensor_model(band, geom, obs, window, mass, scratch, two):  # noqa: ANN001, ANN202
+    """Fill the scratch arrays with the union over map segments; returns the touched count.
+
+    Tuples, unpacked here: ``band`` (the :class:`BandIndex` arrays, :meth:`BandIndex.arrays`),
+    ``geom`` (x0, y0 [m], cell size [m], cols), ``obs`` (the observed line ρ [m], θ [rad],
+    tρ (4,), heading core and support [rad], end points (2, 2), extent margin [m]),
+    ``window`` (r0, r1, c0, c1), ``mass`` (sub-cell offsets x, y (cells,), spread),
+    ``scratch`` (heights, centres, cores, supports, lows, touched cells, and the second
+    hypothesis' heights, centres, cores, supports); ``two``: keep a second hypothesis.
+    """
+    off, cell, dist, side, phi, start, unit, length, bbox, rho_extra, theta_extra = band
+    x0, y0, cs, cols = geom
+    rho_o, theta_o, tr, k_th, s_th, ends_b, margin = obs
+    r0, r1, c0, c1 = window
+    off_x, off_y, spread = mass
+    s_h, s_c, s_k, s_s, s_low, touched, s_h2, s_c2, s_k2, s_s2 = scratch
     n = 0
     half = 0.5 * cs
     for j in range(len(off) - 1):
@@ -440,16 +456,15 @@ class Observer:
             k_th += math.radians(cfg.sonar_heading_extra_deg)
             s_th += math.radians(cfg.sonar_heading_extra_deg)
         ends_b = np.stack([segs.start[i], segs.end[i]]).astype(float)
-        n = _sensor_model(band.off, band.cell, band.dist, band.side, band.phi, band.start,
-                          band.unit, band.length, band.bbox, band.rho_extra, band.theta_extra,
-                          float(self.origin[0]), float(self.origin[1]), float(self.cell_size),
-                          int(self.shape[1]), float(segs.rho[i]), float(segs.theta[i]), tr,
-                          float(k_th), float(s_th), ends_b,
-                          float(cfg.extent_margin + cfg.extent_margin_rel * segs.lengths[i]),
-                          self._h, self._c, self._k, self._s, self._low, self._touched,
-                          r0, r1, c0, c1, off_x.reshape(-1), off_y.reshape(-1),
-                          float(cfg.cell_spread), self._two, self._h2, self._c2, self._k2,
-                          self._s2)
+        geom = (float(self.origin[0]), float(self.origin[1]), float(self.cell_size),
+                int(self.shape[1]))
+        obs = (float(segs.rho[i]), float(segs.theta[i]), tr, float(k_th), float(s_th), ends_b,
+               float(cfg.extent_margin + cfg.extent_margin_rel * segs.lengths[i]))
+        scratch = (self._h, self._c, self._k, self._s, self._low, self._touched,
+                   self._h2, self._c2, self._k2, self._s2)
+        n = _sensor_model(band.arrays(), geom, obs, (int(r0), int(r1), int(c0), int(c1)),
+                          (off_x.reshape(-1), off_y.reshape(-1), float(cfg.cell_spread)),
+                          scratch, self._two)
         cells = self._touched[:n].copy()
         out = SensorModel(cells, self._h[cells].copy(), self._c[cells].copy(),
                           self._k[cells].copy(), self._s[cells].copy(),
