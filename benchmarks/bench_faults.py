@@ -15,36 +15,11 @@ import sys
 import numpy as np
 
 from fuzzyseg_cli.config import Config
-from fuzzyseg_cli.geometry import compose, interpolate_track, relative
+from fuzzyseg_cli.geometry import interpolate_track
 from fuzzyseg_cli.localize import localize
-from fuzzyseg_cli.records import LaserScans, PoseTrack, SonarReadings
+from fuzzyseg_cli.sim.faults import drop_sensors, kidnap
 from fuzzyseg_cli.sim.simulate import simulate
 from fuzzyseg_cli.sim.worlds import load_world
-
-
-def drop_sensors(log, t0: float, t1: float) -> None:
-    s = log.scans
-    t = (s.stamps_ns - log.start_ns) / 1e9
-    k = (t < t0) | (t >= t1)
-    log.scans = LaserScans(s.stamps_ns[k], s.ranges[k], s.angle_min, s.angle_increment,
-                           s.range_min, s.range_max, s.mount, s.frame_id)
-    r = log.sonar
-    t = (r.stamps_ns - log.start_ns) / 1e9
-    k = (t < t0) | (t >= t1)
-    log.sonar = SonarReadings(r.stamps_ns[k], r.sensor[k], r.ranges[k], r.mounts,
-                              r.field_of_view, r.min_range, r.max_range)
-
-
-def kidnap(log, t0: float, t1: float) -> None:
-    drop_sensors(log, t0, t1)
-    o = log.odom
-    t = (o.stamps_ns - log.start_ns) / 1e9
-    poses = o.poses.copy()
-    i0, i1 = np.searchsorted(t, t0), np.searchsorted(t, t1)
-    after = relative(np.repeat(poses[i1][None], len(poses) - i1, 0), poses[i1:])
-    poses[i0:i1] = poses[i0]
-    poses[i1:] = compose(np.repeat(poses[i0][None], len(poses) - i1, 0), after)
-    log.odom = PoseTrack(o.stamps_ns, poses, o.frame_id, o.child_frame_id, None)
 
 
 def measure(log, gap: tuple[float, float] | None) -> dict:

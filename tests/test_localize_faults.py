@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from fuzzyseg_cli.config import Config
-from fuzzyseg_cli.geometry import compose, interpolate_track, relative
+from fuzzyseg_cli.geometry import interpolate_track
 from fuzzyseg_cli.localize import gap_cycles, localize
-from fuzzyseg_cli.records import LaserScans, PoseTrack, SonarReadings
+from fuzzyseg_cli.records import LaserScans, PoseTrack
+from fuzzyseg_cli.sim.faults import drop_sensors, kidnap
 from fuzzyseg_cli.sim.simulate import simulate
 from fuzzyseg_cli.sim.worlds import load_world
 
@@ -25,30 +26,6 @@ def office():
     cfg = Config().sim
     cfg.duration = 85.0
     return simulate(load_world("office"), cfg, world_name="office")
-
-
-def _drop_sensors(log, t0, t1):
-    s = log.scans
-    t = (s.stamps_ns - log.start_ns) / 1e9
-    keep = (t < t0) | (t >= t1)
-    log.scans = LaserScans(s.stamps_ns[keep], s.ranges[keep], s.angle_min, s.angle_increment,
-                           s.range_min, s.range_max, s.mount, s.frame_id)
-    r = log.sonar
-    t = (r.stamps_ns - log.start_ns) / 1e9
-    k = (t < t0) | (t >= t1)
-    log.sonar = SonarReadings(r.stamps_ns[k], r.sensor[k], r.ranges[k], r.mounts,
-                              r.field_of_view, r.min_range, r.max_range)
-
-
-def _freeze_odometry(log, t0, t1):
-    o = log.odom
-    t = (o.stamps_ns - log.start_ns) / 1e9
-    poses = o.poses.copy()
-    i0, i1 = np.searchsorted(t, t0), np.searchsorted(t, t1)
-    after = relative(np.repeat(poses[i1][None], len(poses) - i1, 0), poses[i1:])
-    poses[i0:i1] = poses[i0]
-    poses[i1:] = compose(np.repeat(poses[i0][None], len(poses) - i1, 0), after)
-    log.odom = PoseTrack(o.stamps_ns, poses, o.frame_id, o.child_frame_id, None)
 
 
 def _run(log):
@@ -73,7 +50,7 @@ def test_gap_cycles_fill_a_dropout_at_the_scan_period():
 @pytest.mark.slow
 def test_laser_dropout_estimates_go_on_and_recover(office):
     log = copy.deepcopy(office)
-    _drop_sensors(log, *GAP)
+    drop_sensors(log, *GAP)
     t, err, conv, est = _run(log)
     gap = (t >= GAP[0]) & (t < GAP[1])
     assert gap.sum() >= 95  # estimates at the scan period through the 10 s gap
@@ -88,8 +65,7 @@ def test_laser_dropout_estimates_go_on_and_recover(office):
 @pytest.mark.slow
 def test_kidnapped_robot_is_never_converged_while_off(office):
     log = copy.deepcopy(office)
-    _drop_sensors(log, *KIDNAP)
-    _freeze_odometry(log, *KIDNAP)
+    kidnap(log, *KIDNAP)
     t, err, conv, _ = _run(log)
     assert err[t > KIDNAP[1]].max() > 2.0  # it was really carried away
     assert not (conv & (err > 0.3)).any()
