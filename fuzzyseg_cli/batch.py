@@ -79,13 +79,17 @@ class RunSpec:
     topics: tuple[tuple[str, str], ...] = ()
     line_map: LineMap | None = None
     inputs: bool = True  # copy the log's /scan, /sonar, /odom, /tf, /tf_static into results
+    # --initial-pose (x [m], y [m], θ [rad], σ_xy [m], σ_θ [rad]) of every log, or ignorance
+    initial_pose: tuple[float, float, float, float, float] | None = None
 
     def digest(self) -> str:
         """SHA-256 (hex) of everything here that changes a result."""
-        text = json.dumps({"config": self.config.flat(), "sensors": list(self.sensors),
-                           "topics": [list(t) for t in self.topics],
-                           "map": None if self.line_map is None else self.line_map.to_json()},
-                          sort_keys=True)
+        spec = {"config": self.config.flat(), "sensors": list(self.sensors),
+                "topics": [list(t) for t in self.topics],
+                "map": None if self.line_map is None else self.line_map.to_json()}
+        if self.initial_pose is not None:  # absent otherwise: earlier results stay current
+            spec["initial_pose"] = list(self.initial_pose)
+        text = json.dumps(spec, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -318,7 +322,8 @@ def run_job(job: Job, cancelled: Callable[[], bool] = _never) -> Outcome:
             if cancelled():
                 raise Interrupted
 
-        run = localize(log, line_map, job.spec.config, job.spec.sensors, progress=progress)
+        run = localize(log, line_map, job.spec.config, job.spec.sensors, progress=progress,
+                       initial_pose=job.spec.initial_pose)
         if cancelled():
             raise Interrupted
         run.run_info.source = job.log

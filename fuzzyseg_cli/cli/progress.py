@@ -1,0 +1,171 @@
+"""Progress of a long command on stderr, from a background thread.
+
+Nothing is shown during the first ``FIRST`` s of a command, so that an input refused at
+once stays one line on stderr. From then on:
+
+* on a terminal, one line redrawn in place: the phase (``reading the log``, ``building the
+  band index``...), or for a counted phase a bar, ``done/total`` and an ETA;
+* otherwise (a pipe, a file), a line as the first delay ends, a line when a new phase has
+  run for ``PHASE_LINE`` s, a line every ``period`` s, and a last one when a counted phase
+  ends, e.g. ``localize: localizing cycle 120/601 (20 %), ETA 12 s``.
+
+``--quiet`` (and ``--json``) silence it. A command uses it as a context manager, so that
+the thread is stopped and a terminal's line is cleared before any error is printed.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from types import TracebackType
+
+FIRST = 0.7  # s after the reporter starts before anything is shown
+PHASE_LINE = 0.5  # s into a new phase before its line (off a terminal)
+TICK = 0.1  # s between the thread's looks at the state
+
+
+class Progress:
+    """``Progress(label, quiet, counting=...)``: call ``phase(text)`` as the command moves
+    on, and the object itself as ``progress(done, total)`` (the library's callback); the
+    first call switches to the counted phase ``counting``."""
+
+    def __init__(self, label: str, quiet: bool, counting: str = "", period: float = 5.0,
+                 phase: str = "working", first: float = FIRST) -> None:
+        self.label, self.counting, self.period, self.first = label, counting, period, first
+        self.enabled = not quiet
+        self.tty = sys.stderr.isatty()
+        self.start = time.monotonic()
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._phase = phase
+        self._phase_t = self.start
+        self._count: tuple[int, int] | None = None  # (done, total) of a counted phase
+        self._origin: tuple[float, int] | None = None  # (time, done) of its first call
+        self._shown = False  # a line was written (off a terminal) or drawn (on one)
+        self._phase_shown = False
+        self._last = 0.0  # time of the last line
+        self._drawn = False  # a terminal line is on screen
+        self._thread: threading.Thread | None = None
+        if self.enabled:
+            self._thread = threading.Thread(target=self._watch, name="fuzzyseg-progress",
+                                            daemon=True)
+            self._thread.start()
+
+    # --- what the command tells it -------------------------------------------------------
+
+    def phase(self, text: str) -> None:
+        """A new phase of work, without a count (e.g. ``"reading the log"``)."""
+        with self._lock:
+            self._set_phase(text)
+
+    def _set_phase(self, text: str) -> None:
+        self._phase, self._phase_t = text, time.monotonic()
+        self._count = self._origin = None
+        self._phase_shown = False
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.enabled:
+            return
+        with self._lock:
+            if self._count is None and self.counting:
+                self._set_phase(self.counting)
+            if self._origin is None:
+                self._origin = (time.monotonic(), done)
+            self._count = (done, total)
+            if done >= total and not self.tty and self._shown:
+                self._line()  # the counted phase's last line
+
+    def close(self) -> None:
+        """Stop the thread; clear a terminal's line."""
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join()
+        with self._lock:
+            self._clear()
+
+    def suspend(self) -> None:
+        """Clear a terminal's line so that the caller can print (it is redrawn next tick)."""
+        with self._lock:
+            self._clear()
+
+    def __enter__(self) -> Progress:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+    # --- what it shows -------------------------------------------------------------------
+
+    def text(self, now: float | None = None) -> str:
+        """The current state as one line (without the label), e.g.
+        ``localizing cycle 120/601 (20 %), ETA 12 s`` or ``reading the log (3 s)``."""
+        now = time.monotonic() if now is None else now
+        if self._count is None:
+            return f"{self._phase} ({now - self._phase_t:.0f} s)"
+        done, total = self._count
+        pct = 100 * done / total if total else 100.0
+        out = f"{self._phase} {done}/{total} ({pct:.0f} %)"
+        eta = self._eta(now)
+        return out + (f", ETA {eta:.0f} s" if eta is not None else "")
+
+    def _eta(self, now: float) -> float | None:
+        if self._count is None or self._origin is None:
+            return None
+        done, total = self._count
+        t0, d0 = self._origin
+        if done >= total or done <= d0 or now <= t0:
+            return None
+        return (total - done) * (now - t0) / (done - d0)
+
+    def _bar(self, now: float) -> str:
+        if self._count is None:
+            return f"{self.label}: {self._phase} ..."
+        done, total = self._count
+        frac = done / total if total else 1.0
+        eta = self._eta(now)
+        tail = f" ETA {eta:.0f} s" if eta is not None else ""
+        return (f"{self.label}: {self._phase} [{'#' * int(30 * frac):<30}] {done}/{total}"
+                + tail)
+
+    def _line(self) -> None:
+        now = time.monotonic()
+        sys.stderr.write(f"{self.label}: {self.text(now)}\n")
+        sys.stderr.flush()
+        self._shown = self._phase_shown = True
+        self._last = now
+
+    def _clear(self) -> None:
+        if self._drawn:
+            sys.stderr.write("\r\033[K")
+            sys.stderr.flush()
+            self._drawn = False
+
+    def _watch(self) -> None:
+        while not self._stop.wait(TICK):
+            now = time.monotonic()
+            if now - self.start < self.first:
+                continue
+            with self._lock:
+                if self._stop.is_set():
+                    return
+                if self.tty:
+                    sys.stderr.write("\r\033[K" + self._bar(now))
+                    sys.stderr.flush()
+                    self._drawn = self._shown = True
+                elif (not self._shown or now - self._last >= self.period
+                      or (not self._phase_shown and now - self._phase_t >= PHASE_LINE)):
+                    self._line()
+
+
+def progress_for(label: str, quiet: bool, **kwargs: object) -> Progress:
+    """A :class:`Progress` for the running click command, closed when the command ends
+    (normally or by an error, before the error is printed)."""
+    import click
+
+    progress = Progress(label, quiet, **kwargs)  # type: ignore[arg-type]
+    ctx = click.get_current_context(silent=True)
+    if ctx is not None:
+        ctx.call_on_close(progress.close)
+    return progress
