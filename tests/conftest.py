@@ -44,3 +44,17 @@ def _restore_cache_settings(monkeypatch):
             monkeypatch.setenv(name, os.environ[name])
         else:
             monkeypatch.delenv(name, raising=False)
+
+
+@pytest.fixture
+def run(capsys):
+    """The CLI in this process: ``run(args) -> (exit status, stdout, stderr)``; the
+    arguments may be paths."""
+    from fuzzyseg_cli.cli import main
+
+    def call(args):
+        rc = main([str(a) for a in args])
+        out = capsys.readouterr()
+        return rc, out.out, out.err
+
+    return call

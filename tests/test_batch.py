@@ -21,12 +21,6 @@ from fuzzyseg_cli.errors import FuzzysegError
 pytestmark = pytest.mark.slow
 
 
-def run(args, capsys):
-    rc = main([str(a) for a in args])
-    out = capsys.readouterr()
-    return rc, out.out, out.err
-
-
 @pytest.fixture(scope="module")
 def logs(tmp_path_factory):
     """Three 8 s simulated logs (seeds 1-3) and a corrupt one."""
@@ -75,29 +69,46 @@ def test_serial_batch_records_provenance(logs, serial):
     assert meta["fuzzyseg_version"] and meta["source"] == str(logs[0][0].absolute())
 
 
-def test_two_jobs_give_the_serial_results(logs, serial, tmp_path, capsys):
-    rc, out, _ = run(["localize", *logs[0], "--out-dir", tmp_path, "--jobs", "2"], capsys)
+def test_batch_takes_an_initial_pose_as_a_single_run_does(logs, serial, tmp_path, run):
+    pose = ["--initial-pose", "7.5,6.9,-1.15", "--no-inputs"]
+    rc, _, err = run(["localize", *logs[0][:2], "--out-dir", tmp_path / "b", "-q", *pose])
+    assert rc == 0, err
+    single = tmp_path / "single.mcap"
+    rc, _, err = run(["localize", logs[0][0], "--out", single, "-q", *pose])
+    assert rc == 0, err
+    batch_run, single_run = content(tmp_path / "b" / "office-1.localized.mcap"), content(single)
+    assert batch_run[0] == single_run[0]  # the same estimates, cycle by cycle
+    bm, sm = batch_run[2]["fuzzyseg.run"], single_run[2]["fuzzyseg.run"]
+    assert bm["start"] == sm["start"] and bm["start"].startswith("initial pose (7.5 m")
+    # the single run records its input's content like the batch does
+    assert sm["input_sha256"] == bm["input_sha256"]
+    # a start changes the result: not taken for the results made from ignorance
+    old = content(serial / "office-1.localized.mcap")[2]["fuzzyseg.run"]
+    assert bm["params_sha256"] != old["params_sha256"] and "start" not in old
+
+
+def test_two_jobs_give_the_serial_results(logs, serial, tmp_path, run):
+    rc, out, _ = run(["localize", *logs[0], "--out-dir", tmp_path, "--jobs", "2"])
     assert rc == 0
     assert "3 logs: 3 done, 0 up to date, 0 failed, 0 interrupted" in out
     assert_same_results(serial, tmp_path, ["office-1", "office-2", "office-3"])
 
 
-def test_dask_cluster_gives_the_serial_results(logs, serial, tmp_path, capsys):
+def test_dask_cluster_gives_the_serial_results(logs, serial, tmp_path, run):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   host="127.0.0.1", dashboard_address=None,
                                   scheduler_kwargs={"dashboard": False}) as cluster:
         rc, out, _ = run(["localize", *logs[0], "--out-dir", tmp_path, "--scheduler",
-                          cluster.scheduler_address], capsys)
+                          cluster.scheduler_address])
     assert rc == 0, out
     assert "3 logs: 3 done" in out and "on 2 workers" in out
     assert_same_results(serial, tmp_path, ["office-1", "office-2", "office-3"])
 
 
-def test_one_corrupt_log_fails_alone(logs, tmp_path, capsys):
+def test_one_corrupt_log_fails_alone(logs, tmp_path, run):
     good, bad = logs
-    rc, out, err = run(["localize", good[0], bad, good[1], "--out-dir", tmp_path, "-j", "2"],
-                       capsys)
+    rc, out, err = run(["localize", good[0], bad, good[1], "--out-dir", tmp_path, "-j", "2"])
     assert rc == 1
     lines = err.strip().splitlines()
     assert len(lines) == 2 and str(bad) in lines[0]
@@ -109,38 +120,38 @@ def test_one_corrupt_log_fails_alone(logs, tmp_path, capsys):
     assert not list(tmp_path.glob(".*.part"))
 
 
-def test_rerun_skips_up_to_date_results_and_force_redoes(logs, tmp_path, capsys):
+def test_rerun_skips_up_to_date_results_and_force_redoes(logs, tmp_path, run):
     args = ["localize", logs[0][0], logs[0][1], "--out-dir", tmp_path]
-    assert run(args, capsys)[0] == 0
+    assert run(args)[0] == 0
     first = (tmp_path / "office-1.localized.mcap").stat().st_mtime_ns
-    rc, out, _ = run(args, capsys)
+    rc, out, _ = run(args)
     assert rc == 0 and "0 done, 2 up to date" in out
     assert (tmp_path / "office-1.localized.mcap").stat().st_mtime_ns == first
-    rc, out, _ = run([*args, "--set", "grid.update_min_d=0.2"], capsys)  # other parameters
+    rc, out, _ = run([*args, "--set", "grid.update_min_d=0.2"])  # other parameters
     assert rc == 0 and "2 done, 0 up to date" in out
-    rc, out, _ = run([*args, "--set", "grid.update_min_d=0.2", "--force"], capsys)
+    rc, out, _ = run([*args, "--set", "grid.update_min_d=0.2", "--force"])
     assert rc == 0 and "2 done, 0 up to date" in out
 
 
-def test_same_stem_twice_is_refused_before_any_work(logs, tmp_path, capsys):
+def test_same_stem_twice_is_refused_before_any_work(logs, tmp_path, run):
     other = tmp_path / "elsewhere" / "office-1.mcap"
     other.parent.mkdir()
     other.write_bytes(logs[0][0].read_bytes())
     out = tmp_path / "out"
-    rc, _, err = run(["localize", logs[0][0], other, "--out-dir", out], capsys)
+    rc, _, err = run(["localize", logs[0][0], other, "--out-dir", out])
     assert rc == 1 and "same name 'office-1'" in err and err.count("\n") == 1
     assert not out.exists()
 
 
-def test_out_with_several_logs_is_refused(logs, capsys):
-    rc, _, err = run(["localize", *logs[0][:2], "--out", "x.mcap"], capsys)
+def test_out_with_several_logs_is_refused(logs, run):
+    rc, _, err = run(["localize", *logs[0][:2], "--out", "x.mcap"])
     assert rc == 1 and "--out-dir" in err
 
 
-def test_sweep_of_two_logs_and_two_settings_writes_four_rows(logs, tmp_path, capsys):
+def test_sweep_of_two_logs_and_two_settings_writes_four_rows(logs, tmp_path, run):
     out = tmp_path / "sweep"
     rc, text, _ = run(["sweep", *logs[0][:2], "--set", "grid.cell_size=0.1,0.15",
-                       "--set", "grid.outlier_gate=0.5", "--out", out, "--jobs", "2"], capsys)
+                       "--set", "grid.outlier_gate=0.5", "--out", out, "--jobs", "2"])
     assert rc == 0, text
     with open(out / "sweep.csv", newline="") as f:
         rows = list(csv.DictReader(f))
@@ -228,13 +239,13 @@ def test_a_killed_worker_does_not_fail_the_other_logs(long_logs, tmp_path):
     assert not list(out.glob(".*.part"))
 
 
-def test_report_on_many_results_has_a_table_and_no_per_run_panels(serial, tmp_path, capsys):
+def test_report_on_many_results_has_a_table_and_no_per_run_panels(serial, tmp_path, run):
     results = []
     for k in range(7):
         p = tmp_path / f"run-{k}.localized.mcap"
         p.write_bytes((serial / f"office-{k % 3 + 1}.localized.mcap").read_bytes())
         results.append(p)
-    rc, out, _ = run(["report", *results, "--out", tmp_path / "report"], capsys)
+    rc, out, _ = run(["report", *results, "--out", tmp_path / "report"])
     assert rc == 0
     assert out.splitlines()[0].endswith("metrics.json, runs.png, report.md")
     assert not (tmp_path / "report" / "trajectory.png").exists()

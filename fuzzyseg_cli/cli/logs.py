@@ -73,7 +73,8 @@ def simulate(world: str, duration: float | None, seed: int | None, route: str | 
     name = world_name(world)
     target = Path(out) if out else LOGS / f"{name}-seed{sim.seed}.mcap"
     t0 = time.perf_counter()
-    with Progress("simulate", quiet, counting="simulating", phase="preparing the world") as progress:
+    with Progress("simulate", quiet, counting="simulating",
+                  phase="preparing the world") as progress:
         log = run_simulation(line_map, sim, route=waypoints, progress=progress, world_name=name)
         progress.phase("writing the log")
         write_log(target, log)
