@@ -75,19 +75,30 @@ class LineMap:
         map's bounds grown by ``margin``. Each segment marks every cell it passes through
         (sampled at a quarter cell).
         """
+        cells, origin = self.rasterise_materials(resolution, margin)
+        return cells >= 0, origin
+
+    def rasterise_materials(self, resolution: float = 0.05, margin: float = 0.5
+                            ) -> tuple[np.ndarray, tuple[float, float]]:
+        """As :meth:`rasterise`, but each cell holds the index in :data:`MATERIALS` of the
+        segment through it (int8; -1: no segment). Where segments of several materials
+        share a cell, ``wall`` wins, then ``dark``, then ``glass``."""
         if resolution <= 0:
             raise FuzzysegError(f"resolution must be positive, got {resolution}")
         x0, y0, x1, y1 = self.bounds(margin)
         cols = max(1, int(np.ceil((x1 - x0) / resolution)))
         rows = max(1, int(np.ceil((y1 - y0) / resolution)))
-        grid = np.zeros((rows, cols), dtype=bool)
-        for a, b in zip(self.starts, self.ends, strict=True):
-            n = int(np.ceil(np.linalg.norm(b - a) / (0.25 * resolution))) + 1
-            t = np.linspace(0.0, 1.0, n)[:, None]
-            pts = a + t * (b - a)
-            c = np.clip(((pts[:, 0] - x0) / resolution).astype(int), 0, cols - 1)
-            r = np.clip(((pts[:, 1] - y0) / resolution).astype(int), 0, rows - 1)
-            grid[r, c] = True
+        grid = np.full((rows, cols), -1, dtype=np.int8)
+        for material in ("glass", "dark", "wall"):  # the later ones win a shared cell
+            code = MATERIALS.index(material)
+            pick = self.materials == material
+            for a, b in zip(self.starts[pick], self.ends[pick], strict=True):
+                n = int(np.ceil(np.linalg.norm(b - a) / (0.25 * resolution))) + 1
+                t = np.linspace(0.0, 1.0, n)[:, None]
+                pts = a + t * (b - a)
+                c = np.clip(((pts[:, 0] - x0) / resolution).astype(int), 0, cols - 1)
+                r = np.clip(((pts[:, 1] - y0) / resolution).astype(int), 0, rows - 1)
+                grid[r, c] = code
         return grid, (x0, y0)
 
     def select(self, mask: np.ndarray) -> LineMap:

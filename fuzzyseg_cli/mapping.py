@@ -25,7 +25,7 @@ import numpy as np
 from .errors import FuzzysegError
 from .io.linemap import load_line_map
 from .io.rosmap import read_ros_map
-from .linemap import LineMap
+from .linemap import MATERIALS, LineMap
 from .segments.fit import fit_line, iterative_end_point_fit
 
 THIN_WALL_GAP = 1.5  # cells, parallel lines closer than this are the two sides of one wall
@@ -245,8 +245,75 @@ def load_ros_map(yaml_path: str | os.PathLike[str], *, delta_max: float = 0.05, 
     grid = read_ros_map(yaml_path)
     if not grid.occupied.any():
         raise FuzzysegError(f"{yaml_path}: the map has no occupied cells: no walls to trace")
-    return occupancy_to_line_map(grid.occupied, grid.free, grid.resolution, grid.origin,
-                                 delta_max=delta_max, n_min=n_min, min_length=min_length)
+    line_map = occupancy_to_line_map(grid.occupied, grid.free, grid.resolution, grid.origin,
+                                     delta_max=delta_max, n_min=n_min, min_length=min_length)
+    if grid.materials is not None:  # a map exported by fuzzyseg: its glass and dark kept
+        line_map = split_by_material(line_map, grid.materials, grid.resolution, grid.origin)
+    return line_map
+
+
+MIN_RUN_CELLS = 2  # cells: a shorter run of one material along a line joins its neighbour
+
+
+def split_by_material(line_map: LineMap, cells: np.ndarray, resolution: float,
+                      origin: tuple[float, float, float]) -> LineMap:
+    """The traced lines cut where the material of the cells along them changes, each
+    piece with its material (a glass pane in a wall is traced with the wall as one line).
+
+    Along each line, sampled every half cell, a point's material is the most common one
+    of the occupied cells within one cell of it (points with none take their neighbour's);
+    runs shorter than ``MIN_RUN_CELLS`` cells join the run before them. ``cells`` (rows,
+    cols) int8 material indices, row 0 the top, -1 none (``RosMap.materials``)."""
+    rows, cols = cells.shape
+    ox, oy, yaw = (float(v) for v in origin)
+    c, s = math.cos(yaw), math.sin(yaw)
+    starts, ends, materials = [], [], []
+    min_run = 2 * MIN_RUN_CELLS  # samples
+    for a, b in zip(line_map.starts, line_map.ends, strict=True):
+        n = int(np.ceil(np.linalg.norm(b - a) / (0.5 * resolution))) + 1
+        t = np.linspace(0.0, 1.0, n)
+        pts = a + t[:, None] * (b - a)
+        dx, dy = pts[:, 0] - ox, pts[:, 1] - oy
+        col = np.floor((c * dx + s * dy) / resolution).astype(int)
+        row = rows - 1 - np.floor((-s * dx + c * dy) / resolution).astype(int)
+        votes = np.zeros((n, len(MATERIALS)), dtype=int)
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                r, q = row + dr, col + dc
+                ok = (r >= 0) & (r < rows) & (q >= 0) & (q < cols)
+                found = np.full(n, -1)
+                found[ok] = cells[r[ok], q[ok]]
+                hit = found >= 0
+                np.add.at(votes, (np.nonzero(hit)[0], found[hit]), 1)
+        label = np.where(votes.any(axis=1), votes.argmax(axis=1), -1)
+        known = np.nonzero(label >= 0)[0]
+        if len(known) == 0:
+            label[:] = MATERIALS.index("wall")
+        else:  # points with no occupied cell near take the nearest known point's
+            near = known[np.clip(np.searchsorted(known, np.arange(n)), 0, len(known) - 1)]
+            label = label[near]
+        # runs of one material; a short one joins the run before it (the first, the next)
+        edges = np.nonzero(np.diff(label))[0] + 1
+        bounds = [0, *edges.tolist(), n]
+        runs = [[bounds[i], bounds[i + 1], int(label[bounds[i]])]
+                for i in range(len(bounds) - 1)]
+        merged: list[list[int]] = []
+        for run in runs:
+            if merged and (run[1] - run[0] < min_run or run[2] == merged[-1][2]):
+                merged[-1][1] = run[1]
+            else:
+                merged.append(run)
+        if len(merged) > 1 and merged[0][1] - merged[0][0] < min_run:
+            merged[1][0] = 0
+            merged.pop(0)
+        for i, (lo, hi, code) in enumerate(merged):
+            t0 = 0.0 if i == 0 else 0.5 * (t[lo - 1] + t[lo])
+            t1 = 1.0 if i == len(merged) - 1 else 0.5 * (t[hi - 1] + t[hi])
+            starts.append(a + t0 * (b - a))
+            ends.append(a + t1 * (b - a))
+            materials.append(MATERIALS[code])
+    return LineMap(np.array(starts).reshape(-1, 2), np.array(ends).reshape(-1, 2),
+                   np.array(materials, dtype="<U5"), line_map.frame_id)
 
 
 def load_map(path: str | os.PathLike[str]) -> LineMap:

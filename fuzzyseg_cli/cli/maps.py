@@ -157,8 +157,9 @@ def export_tum(file: str, topic: str, out: str, quiet: bool) -> None:
 def export_map(map_path: str, out: str, resolution: float, quiet: bool) -> None:
     """A line map (or a map_server map) as a map_server YAML + PGM, for ROS and fuzzyseg.
 
-    Every segment (any material) becomes occupied cells; the rest of the map's bounds
-    (plus 0.5 m) is free.
+    Every segment becomes occupied cells, in a gray level per material (wall 0, glass 40,
+    dark 80, named in the YAML's fuzzyseg_materials key, which map_server ignores and
+    fuzzyseg reads back); the rest of the map's bounds (plus 0.5 m) is free.
 
     \b
     Examples:
@@ -170,7 +171,7 @@ def export_map(map_path: str, out: str, resolution: float, quiet: bool) -> None:
 
     if not resolution > 0:
         raise FuzzysegError("--resolution must be positive")
-    occupied, origin = load_map(map_path).rasterise(resolution)
-    pgm = write_ros_map(out, occupied, origin, resolution)
-    _say(quiet, f"wrote {out} and {pgm} ({occupied.shape[1]} x {occupied.shape[0]} cells of "
+    cells, origin = load_map(map_path).rasterise_materials(resolution)
+    pgm = write_ros_map(out, cells, origin, resolution)
+    _say(quiet, f"wrote {out} and {pgm} ({cells.shape[1]} x {cells.shape[0]} cells of "
                 f"{resolution:g} m)")

@@ -10,6 +10,13 @@ unknown. One deviation: in ``trinary`` mode without ``negate`` the value 205, wh
 ``map_saver`` writes for unknown cells, is unknown whatever the thresholds (with
 ``free_thresh`` > 0.196, ``map_server`` itself would take it for free space).
 
+Materials (docs/formats.md, "Map files"): ``map_server`` maps know no glass or dark
+surfaces, so ``fuzzyseg export map`` writes each material's cells in a gray level of its own,
+all of them occupied for ``map_server``, and names the levels in an extra YAML key
+``fuzzyseg_materials: {wall: 0, glass: 40, dark: 80}``; ``map_server`` reads only its own
+keys and ignores it. When the key is there, :func:`read_ros_map` gives each occupied cell
+of one of those values its material.
+
 The walls are traced into lines by :mod:`fuzzyseg_cli.mapping`.
 """
 
@@ -25,9 +32,15 @@ import numpy as np
 
 from ..budget import check_pixels
 from ..errors import FuzzysegError
+from ..linemap import MATERIALS
 from .files import read_yaml
 
 MAP_SAVER_UNKNOWN = 205  # -, the pixel value map_saver writes for unknown cells
+MATERIALS_KEY = "fuzzyseg_materials"  # the YAML key naming each material's gray level
+# pixel values of the materials as exported: all occupied for map_server, whose trinary
+# threshold 0.65 takes every value below 89 for occupied
+MATERIAL_LEVELS = {"wall": 0, "glass": 40, "dark": 80}
+FREE_LEVEL = 254  # the pixel value of free cells, as map_saver writes them
 BYTES_PER_PIXEL = 8  # bytes at peak per pixel of an 8-bit map (image, masks, edge masks)
 
 
@@ -136,12 +149,15 @@ def occupancy_from_image(values: np.ndarray, *, mode: str = "trinary", negate: b
 class RosMap:
     """A ``map_server`` map: ``occupied``, ``free`` (rows, cols) bool, row 0 the top (highest
     y) as in the image; ``resolution`` [m/cell]; ``origin`` ``(x, y, yaw)`` of the lower-left
-    cell's corner in ``map``."""
+    cell's corner in ``map``. ``materials`` (rows, cols) int8, the index in
+    :data:`~fuzzyseg_cli.linemap.MATERIALS` of each occupied cell (-1: none), or ``None``
+    when the YAML has no ``fuzzyseg_materials`` key."""
 
     occupied: np.ndarray
     free: np.ndarray
     resolution: float
     origin: tuple[float, float, float]
+    materials: np.ndarray | None = None
 
 
 # ----------------------------------------------------------------------------- loading
@@ -184,31 +200,67 @@ def read_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
                                           occupied_thresh=occ_t, free_thresh=free_t,
                                           alpha=alpha)
     o = (float(origin[0]), float(origin[1]), float(origin[2]) if len(origin) == 3 else 0.0)
-    return RosMap(occupied, free, float(res), o)
+    materials = None
+    if MATERIALS_KEY in meta:
+        materials = _material_cells(values, occupied, _material_levels(meta[MATERIALS_KEY],
+                                                                        path))
+    return RosMap(occupied, free, float(res), o, materials)
+
+
+def _material_levels(levels: object, path: Path) -> dict[str, int]:
+    """The ``fuzzyseg_materials`` mapping, checked: material name -> pixel value 0-255."""
+    if (not isinstance(levels, dict) or not levels
+            or not all(k in MATERIALS for k in levels)
+            or not all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 255
+                       for v in levels.values())
+            or len(set(levels.values())) != len(levels)):
+        raise FuzzysegError(f"{path}: '{MATERIALS_KEY}' must map materials "
+                            f"({', '.join(MATERIALS)}) to distinct pixel values 0-255")
+    return dict(levels)
+
+
+def _material_cells(values: np.ndarray, occupied: np.ndarray,
+                    levels: dict[str, int]) -> np.ndarray:
+    """Each occupied cell's material index (int8; -1: free, unknown, or another value)."""
+    cells = np.full(occupied.shape, -1, dtype=np.int8)
+    v = values if values.dtype == np.uint8 else np.rint(values)
+    for name, level in levels.items():
+        cells[occupied & (v == level)] = MATERIALS.index(name)
+    return cells
 
 
 # ----------------------------------------------------------------------------- writing
-def write_ros_map(yaml_path: str | os.PathLike[str], occupied: np.ndarray,
+def write_ros_map(yaml_path: str | os.PathLike[str], cells: np.ndarray,
                   origin: tuple[float, float], resolution: float) -> Path:
     """Write a ``map_server`` map: ``yaml_path`` and a PGM beside it (same stem), atomically.
 
-    ``occupied`` bool (rows, cols) with row 0 at the bottom (``origin`` y, as
-    :meth:`LineMap.rasterise` gives it); occupied cells are written black (0), the others
-    free (254), mode ``trinary``, thresholds as ``map_saver`` writes them. ``origin`` (x, y)
-    [m] is the lower-left corner, ``resolution`` [m/cell]. Returns the PGM's path.
+    ``cells`` (rows, cols) with row 0 at the bottom (``origin`` y): bool occupancy (as
+    :meth:`LineMap.rasterise` gives it; occupied cells black, 0), or int material indices
+    (as :meth:`LineMap.rasterise_materials` gives them; -1 free), written in the gray levels
+    of :data:`MATERIAL_LEVELS` and named in the YAML's ``fuzzyseg_materials`` key. Free
+    cells are 254; mode ``trinary``, thresholds as ``map_saver`` writes them. ``origin``
+    (x, y) [m] is the lower-left corner, ``resolution`` [m/cell]. Returns the PGM's path.
     """
     from .atomic import atomic_path
 
     yaml_path = Path(yaml_path)
     pgm = yaml_path.with_suffix(".pgm")
-    rows, cols = occupied.shape
-    pixels = np.where(np.asarray(occupied)[::-1], 0, 254).astype(np.uint8)  # top row first
+    cells = np.asarray(cells)[::-1]  # top row first
+    rows, cols = cells.shape
+    extra = ""
+    if cells.dtype == bool:
+        pixels = np.where(cells, 0, FREE_LEVEL).astype(np.uint8)
+    else:
+        lut = np.array([MATERIAL_LEVELS[m] for m in MATERIALS] + [FREE_LEVEL], dtype=np.uint8)
+        pixels = lut[np.where(cells >= 0, cells, len(MATERIALS))]
+        extra = (f"{MATERIALS_KEY}: {{"
+                 + ", ".join(f"{m}: {MATERIAL_LEVELS[m]}" for m in MATERIALS) + "}\n")
     with atomic_path(pgm) as tmp:
         tmp.write_bytes(f"P5\n# fuzzyseg export map\n{cols} {rows}\n255\n".encode()
                         + pixels.tobytes())
     text = (f"image: {pgm.name}\nmode: trinary\nresolution: {resolution:g}\n"
             f"origin: [{origin[0]:.6f}, {origin[1]:.6f}, 0.0]\nnegate: 0\n"
-            "occupied_thresh: 0.65\nfree_thresh: 0.196\n")
+            "occupied_thresh: 0.65\nfree_thresh: 0.196\n" + extra)
     with atomic_path(yaml_path) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return pgm
