@@ -110,7 +110,7 @@ def test_one_corrupt_log_fails_alone(logs, tmp_path, run):
     good, bad = logs
     rc, out, err = run(["localize", good[0], bad, good[1], "--out-dir", tmp_path, "-j", "2"])
     assert rc == 1
-    lines = err.strip().splitlines()
+    lines = [x for x in err.strip().splitlines() if not x.startswith("localize: ")]  # progress
     assert len(lines) == 2 and str(bad) in lines[0]
     assert lines[1] == "fuzzyseg: error: 1 of 3 logs failed"
     assert "3 logs: 2 done, 0 up to date, 1 failed" in out
@@ -215,7 +215,10 @@ def test_sigterm_stops_the_workers_and_prints_the_summary(long_logs, tmp_path):
     rest, err = proc.communicate(timeout=300)  # it stops; generous for a loaded machine
     assert proc.returncode == 143  # 128 + SIGTERM, as docs/formats.md says
     assert re.search(r"[12] interrupted in", rest.splitlines()[-1]), rest
-    assert err.strip() == "fuzzyseg: interrupted"
+    lines = err.strip().splitlines()
+    assert lines[-1] == "fuzzyseg: interrupted"
+    assert all(x.startswith("localize: localizing logs ") for x in lines[:-1])  # progress
+    assert not any("3/3" in x for x in lines)  # the interrupted logs are not counted done
     assert not list(out.glob(".*.part"))
     assert len(list(out.glob("*.localized.mcap"))) <= 2
 

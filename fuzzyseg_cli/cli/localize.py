@@ -65,8 +65,9 @@ def _run_batch(jobs: list, n_jobs: int | None, scheduler: str | None, quiet: boo
         elif not as_json:
             _say(quiet, batch.describe(o))
         sys.stdout.flush()  # a line per log as it ends, also into a pipe
-        ended[0] += 1
-        progress(ended[0], len(jobs))
+        if o.status != batch.INTERRUPTED:  # a log ended (done, up to date or failed)
+            ended[0] += 1
+            progress(ended[0], len(jobs))
 
     result = batch.run_jobs(jobs, workers=n_jobs, scheduler=scheduler, on_outcome=show)
     progress.close()
