@@ -1,7 +1,8 @@
 """Progress of a long command on stderr, from a background thread.
 
-Nothing is shown during the first ``FIRST`` s of a command, so that an input refused at
-once stays one line on stderr. From then on:
+Nothing is shown during the first moment of a command (until 0.8 s after the process
+started, at least 0.3 s; 0.7 s when the CLI runs inside a longer-lived process), so that an
+input refused at once stays one line on stderr. From then on:
 
 * on a terminal, one line redrawn in place: the phase (``reading the log``, ``building the
   band index``...), or for a counted phase a bar, ``done/total`` and an ETA;
@@ -21,8 +22,34 @@ import time
 from types import TracebackType
 
 FIRST = 0.7  # s after the reporter starts before anything is shown
+FIRST_SINCE_START = 0.8  # s: in a fresh process, the first line this long after it started
+FIRST_MIN = 0.3  # s: ... but never sooner than this after the reporter starts
 PHASE_LINE = 0.5  # s into a new phase before its line (off a terminal)
 TICK = 0.1  # s between the thread's looks at the state
+
+
+def process_age() -> float | None:
+    """Seconds since this process started (Linux ``/proc``), or ``None`` if unknown."""
+    import os
+
+    try:
+        with open("/proc/self/stat", "rb") as f:
+            fields = f.read().rsplit(b")", 1)[1].split()
+        with open("/proc/uptime", "rb") as f:
+            uptime = float(f.read().split()[0])
+        return uptime - int(fields[19]) / os.sysconf("SC_CLK_TCK")  # field 22: starttime
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def first_delay() -> float:
+    """How long a new reporter stays silent: in a process started just now (the ``fuzzyseg``
+    command), until ``FIRST_SINCE_START`` s after its start, so that the interpreter's own
+    start-up counts; otherwise (the CLI called in a long-lived process) ``FIRST``."""
+    age = process_age()
+    if age is None or not 0.0 <= age < 2.0:
+        return FIRST
+    return max(FIRST_MIN, FIRST_SINCE_START - age)
 
 
 class Progress:
@@ -31,11 +58,12 @@ class Progress:
     first call switches to the counted phase ``counting``."""
 
     def __init__(self, label: str, quiet: bool, counting: str = "", period: float = 5.0,
-                 phase: str = "working", first: float = FIRST) -> None:
-        self.label, self.counting, self.period, self.first = label, counting, period, first
+                 phase: str = "working", first: float | None = None) -> None:
+        self.label, self.counting, self.period = label, counting, period
         self.enabled = not quiet
         self.tty = sys.stderr.isatty()
         self.start = time.monotonic()
+        self.first = first_delay() if first is None else first
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._phase = phase

@@ -89,3 +89,15 @@ def test_quiet_reporter_starts_no_thread(monkeypatch):
     time.sleep(0.2)
     progress.close()
     assert err.getvalue() == "" and progress._thread is None
+
+
+def test_the_first_delay_counts_from_the_process_start_only_in_a_fresh_process():
+    from fuzzyseg_cli.cli import progress
+
+    age = progress.process_age()
+    assert age is None or age > 2.0  # this test process has been running a while
+    assert progress.first_delay() == progress.FIRST
+    code = ("from fuzzyseg_cli.cli.progress import first_delay, FIRST_MIN, FIRST_SINCE_START;"
+            "d = first_delay(); print(FIRST_MIN <= d <= FIRST_SINCE_START)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.stdout.strip() == "True", out.stderr
