@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import fusion_kernels as kernels
 from . import fuzzy, geometry
 from .config import Config, FusionConfig
 from .errors import FuzzysegError
@@ -35,6 +36,10 @@ from .segments.fit import transform_segments
 __all__ = ["collinear_pairs", "fuse_pair", "fuse_all", "LocalMap", "build_global_map",
            "line_map_to_segments", "segments_to_line_map", "theta_from_rho"]
 
+
+# True: the fusion rounds run the compiled kernels of fusion_kernels.py (equal to the
+# numpy functions below to the last bit, tests/test_fusion_kernels.py); False: numpy only.
+COMPILED = True
 
 # ---------------------------------------------------------------------------- helpers
 
@@ -165,6 +170,36 @@ def collinear_pairs(segs: FuzzySegments, config: FusionConfig) -> np.ndarray:
     return _scored_pairs(segs, config)[0]
 
 
+def _scored_pairs_compiled(segs: FuzzySegments, config: FusionConfig,
+                           active: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_scored_pairs` by the compiled kernel (same pairs, order and scores)."""
+    if len(segs) < 2:
+        return np.zeros((0, 2), dtype=np.int64), np.zeros(0)
+    use_active = active is not None
+    act = active if use_active else np.zeros(0, dtype=bool)
+    return kernels.scored_pairs(segs.rho, segs.theta, segs.t_rho, segs.t_theta, segs.start,
+                                segs.end, segs.k, segs.source, act, use_active,
+                                float(np.radians(config.max_angle_deg)), float(config.gap),
+                                float(config.eps_theta), float(config.eps_rho),
+                                bool(config.laser_dominates))
+
+
+def _fuse_pairs_compiled(segs: FuzzySegments, I: np.ndarray, J: np.ndarray,
+                         config: FusionConfig, k_cap: int | None = None) -> FuzzySegments:
+    """:func:`_fuse_pairs` by the compiled kernel (same segments to the last bit)."""
+    k_cap = config.k_cap if k_cap is None else k_cap
+    rho, theta, t_rho, start, end, length = kernels.fuse_pairs(
+        segs.rho, segs.theta, segs.t_rho, segs.start, segs.end, segs.k, segs.source, I, J,
+        bool(config.laser_dominates), float(config.widen_gain))
+    t_theta = theta_from_rho(t_rho, length)  # numpy's arctan (see fusion_kernels)
+    laser_backed = (segs.source[I] == Sensor.LASER) | (segs.source[J] == Sensor.LASER)
+    source = np.where(laser_backed, Sensor.LASER, Sensor.SONAR)
+    return FuzzySegments(rho, theta, t_rho, t_theta, start, end,
+                         np.minimum(segs.k[I] + segs.k[J], k_cap).astype(segs.k.dtype),
+                         source.astype(segs.source.dtype),
+                         np.minimum(segs.oldest_ns[I], segs.oldest_ns[J]))
+
+
 def _fuse_pairs(segs: FuzzySegments, I: np.ndarray, J: np.ndarray, config: FusionConfig,
                 k_cap: int | None = None) -> FuzzySegments:
     """Fuse the pairs ``(I[p], J[p])`` into one segment each (eq. 11-12), vectorised."""
@@ -241,20 +276,27 @@ def _fuse_all_tracked(segs: FuzzySegments, config: FusionConfig,
     vals = {name: np.asarray(v).copy() for name, (v, _) in tags.items()}
     act = None if active is None else np.asarray(active, dtype=bool).copy()
     for _ in range(max(len(segs), 1)):  # each round removes at least one segment
-        pairs, score = _scored_pairs(segs, config, act)
+        if COMPILED:
+            pairs, score = _scored_pairs_compiled(segs, config, act)
+        else:
+            pairs, score = _scored_pairs(segs, config, act)
         if len(pairs) == 0:
             break
         order = np.argsort(-score, kind="stable")
-        used = np.zeros(len(segs), dtype=bool)
-        pick_i, pick_j = [], []
-        for p in order:
-            i, j = pairs[p]
-            if not (used[i] or used[j]):
-                used[i] = used[j] = True
-                pick_i.append(i)
-                pick_j.append(j)
-        I, J = np.array(pick_i), np.array(pick_j)
-        fused = _fuse_pairs(segs, I, J, config, k_cap)
+        if COMPILED:
+            I, J, used = kernels.greedy_disjoint(pairs, order, len(segs))
+            fused = _fuse_pairs_compiled(segs, I, J, config, k_cap)
+        else:
+            used = np.zeros(len(segs), dtype=bool)
+            pick_i, pick_j = [], []
+            for p in order:
+                i, j = pairs[p]
+                if not (used[i] or used[j]):
+                    used[i] = used[j] = True
+                    pick_i.append(i)
+                    pick_j.append(j)
+            I, J = np.array(pick_i), np.array(pick_j)
+            fused = _fuse_pairs(segs, I, J, config, k_cap)
         rest = ~used
         segs = FuzzySegments.concat([segs.select(rest), fused])
         for name, (_, combine) in tags.items():
