@@ -25,7 +25,12 @@ from pathlib import Path
 from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata, Schema
-from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
+from mcap.stream_reader import (
+    CRCValidationError,
+    StreamReader,
+    breakup_chunk,
+    get_chunk_data_stream,
+)
 from mcap.writer import CompressionType, Writer
 
 from .. import __version__
@@ -35,6 +40,16 @@ from .files import read_yaml
 from .messages import msgdef_text, typestore, typestore_from_definitions
 
 MAGIC = b"\x89MCAP0\r\n"
+_U64 = struct.Struct("<Q")
+_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+_MESSAGE_OPCODE = 0x05
+
+
+def _chunk_data(chunk: Chunk) -> bytes:
+    """A chunk's records, decompressed and checked against its CRC (as ``mcap``'s
+    ``breakup_chunk`` with ``validate_crc``)."""
+    stream, size = get_chunk_data_stream(chunk, validate_crc=True)
+    return stream.read(size)
 
 
 # /tf_static must be latched (transient local) for `ros2 bag play` to hand it to late
@@ -330,6 +345,43 @@ class McapFile:
                             "cannot be decompressed")
         return []
 
+    def _chunk_messages(self, chunk: Chunk, key: int, channel_ids: set[int]
+                        ) -> list[tuple[int, int, bytes]]:
+        """``(channel id, log time, data)`` of the chunk's messages on ``channel_ids``, in
+        file order: :meth:`_chunk_records` without building a record object per message
+        (the same checks: CRC, decompression, records that overrun the chunk)."""
+        try:
+            data = _chunk_data(chunk)
+        except CRCValidationError:
+            self._bad_chunk(key, chunk.message_start_time, chunk.message_end_time,
+                            "fails its CRC check")
+            return []
+        except Exception:  # noqa: BLE001 - zstd, lz4 errors from a damaged chunk
+            self._bad_chunk(key, chunk.message_start_time, chunk.message_end_time,
+                            "cannot be decompressed")
+            return []
+        out: list[tuple[int, int, bytes]] = []
+        pos, end = 0, len(data)
+        try:
+            while pos < end:
+                opcode = data[pos]
+                (length,) = _U64.unpack_from(data, pos + 1)
+                body = pos + 9
+                pos = body + length
+                if pos > end:
+                    raise EOFError
+                if opcode == _MESSAGE_OPCODE:
+                    cid, _, log_time, _ = _MESSAGE_HEAD.unpack_from(data, body)
+                    if length < _MESSAGE_HEAD.size:
+                        raise EOFError
+                    if cid in channel_ids:
+                        out.append((cid, log_time, data[body + _MESSAGE_HEAD.size:pos]))
+        except Exception:  # noqa: BLE001 - struct errors, a record past the chunk's end
+            self._bad_chunk(key, chunk.message_start_time, chunk.message_end_time,
+                            "cannot be decompressed")
+            return []
+        return out
+
     def _scan(self, size: int) -> None:
         """Read every record in file order; a file that ends early is truncated."""
         self.messages: list[Message] = []
@@ -410,15 +462,12 @@ class McapFile:
                     self.dropped_messages += self._count_indexed(ci)
                 continue
             before = self.dropped_chunks
-            records = self._chunk_records(chunk, ci.chunk_start_offset)
+            records = self._chunk_messages(chunk, ci.chunk_start_offset, channel_ids)
             if self.dropped_chunks > before:
                 self.dropped_messages += self._count_indexed(ci)
-            records = [r for r in records
-                       if isinstance(r, Message) and r.channel_id in channel_ids]
             if ordered:
-                records.sort(key=lambda r: r.log_time)
-            for rec in records:
-                yield rec.channel_id, rec.log_time, rec.data
+                records.sort(key=lambda r: r[1])
+            yield from records
 
     def verify(self, chunks: bool = True) -> None:
         """Check the data section's CRC and (``chunks``, with a summary) every chunk's."""
