@@ -152,7 +152,9 @@ def _input_stream(path: str | Path, topics: dict[str, str]) -> Iterator[tuple]:
         wanted = {t for t in topics if t in bag.topics}
         defs = {t: bag.definition(t) for t in wanted}
         for topic, log_time, raw in bag.read_raw_ordered(wanted):
-            if topic == "/tf" and bag.topics[topic] == TF_MESSAGE:
+            # a frame named "map" (or "/map") needs the bytes b"map": without them the
+            # message has no map -> odom transform and is copied undecoded
+            if topic == "/tf" and bag.topics[topic] == TF_MESSAGE and b"map" in raw:
                 msg = bag.decode(raw, topic)
                 keep = [t for t in msg.transforms
                         if (frame_name(t.header.frame_id), frame_name(t.child_frame_id))
