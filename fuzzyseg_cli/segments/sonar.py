@@ -35,7 +35,7 @@ from ..config import SonarSegmentConfig
 from ..errors import FuzzysegError
 from ..geometry import wrap
 from ..records import FuzzySegments, Sensor
-from .fit import fuzzy_segment_from_points
+from .fit import build_segments, fit_group, t1_trapezoids
 
 
 def group_readings(points: np.ndarray, delta_max: float, gap: int, ang: float,
@@ -182,7 +182,8 @@ class SonarRing:
         cfg = self.config
         seen, self._seen = self._seen, self._count
         m = self.points.shape[1]
-        out = []
+        ox, oy = (float(v) for v in self._robot)
+        fits, k, d, a, oldest = [], [], [], [], []  # one fit per group, assembled at once
         for sensor in range(len(self.mounts)):
             order = (self._next[sensor] + np.arange(m)) % m  # oldest first
             order = order[self.seq[sensor, order] >= 0]
@@ -197,13 +198,25 @@ class SonarRing:
                 p = pts[g]
                 if np.ptp(p, axis=0).max() < 0.5 * cfg.min_length:
                     continue  # cheap reject before the fit
-                d = float(self.ranges[sensor, cells].mean())
-                a = max(float(odom_travelled - self.travelled[sensor, cells].min()), 0.0)
-                t2 = fuzzy.centred(cfg.k1 * d, cfg.k2 * d)
-                t3 = fuzzy.centred(cfg.k3 * a, cfg.k4 * a)
-                seg = fuzzy_segment_from_points(p, fuzzy.tsum(t2, t3), cfg, Sensor.SONAR,
-                                                int(self.stamps_ns[sensor, cells].min()),
-                                                origin=self._robot)
-                if seg.lengths[0] >= cfg.min_length:
-                    out.append(seg)
-        return FuzzySegments.concat(out)
+                if len(p) < 3:
+                    raise ValueError("a fuzzy segment needs at least 3 points")
+                # fit.fuzzy_segment_from_points, with the offset's error seen from the robot
+                xs, ys = p[:, 0].copy(), p[:, 1].copy()
+                line = fit_group(xs, ys, 0, len(p) - 1)
+                s = fit_group(xs - ox, ys - oy, 0, len(p) - 1)[2]
+                fits.append((line[0], line[1], s, line[3], line[4], line[5], line[6]))
+                k.append(len(p))
+                d.append(float(self.ranges[sensor, cells].mean()))
+                a.append(max(float(odom_travelled - self.travelled[sensor, cells].min()), 0.0))
+                oldest.append(int(self.stamps_ns[sensor, cells].min()))
+        if not fits:
+            return FuzzySegments.empty()
+        f = np.array(fits, dtype=float)
+        d_arr, a_arr, k_arr = np.array(d), np.array(a), np.array(k, dtype=np.int64)
+        t2 = fuzzy.centred(cfg.k1 * d_arr, cfg.k2 * d_arr)
+        t3 = fuzzy.centred(cfg.k3 * a_arr, cfg.k4 * a_arr)
+        t_rho = fuzzy.tsum(t1_trapezoids(f[:, 2], k_arr, float(getattr(cfg, "rho_floor", 0.0))),
+                           fuzzy.tsum(t2, t3))
+        segs = build_segments(f[:, 0], f[:, 1], t_rho, f[:, 3:5], f[:, 5:7], k_arr,
+                              Sensor.SONAR, np.array(oldest, dtype=np.int64))
+        return segs.select(segs.lengths >= cfg.min_length)
