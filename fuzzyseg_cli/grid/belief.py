@@ -58,6 +58,10 @@ class PossibilityGrid:
     heading2: np.ndarray | None = None
     core2: np.ndarray | None = None
     support2: np.ndarray | None = None
+    # (r0, r1, c0, c1): every cell outside holds a full heading set (core ≥ π) and an empty
+    # second slot, which the heading widening leaves alone; None: not known (the whole
+    # grid). Kept by predict and update; code that writes the arrays otherwise sets None.
+    unfull: tuple[int, int, int, int] | None = None
 
     def __post_init__(self) -> None:
         # Sub-cell position of each cell's mass [cells, in -0.5..0.5] relative to the cell

@@ -30,16 +30,23 @@ from .belief import FULL, PossibilityGrid, insert2, overlaps, trap_mu, trap_unio
 
 @njit(cache=True)
 def _shift(h, c, k, s, b, ox, oy, rows, cols, cs, dx, dy, dth, h_floor,
-           r0, r1, c0, c1):  # noqa: ANN001, ANN202
+           r0, r1, c0, c1, w0, w1, v0, v1):  # noqa: ANN001, ANN202
+    """Move the cells in rows r0..r1-1, cols c0..c1-1, in place. Every target must lie in
+    the block rows w0..w1-1, cols v0..v1-1 (which holds the moved rectangle): the block is
+    computed aside and written back, every cell outside it keeps what it holds. Returns
+    False, changing nothing, when a target falls outside the block."""
     # cells outside the window (negligible belief) keep what they hold
-    oh, oc, ok, os_, nox, noy = h.copy(), c.copy(), k.copy(), s.copy(), ox.copy(), oy.copy()
-    oh[r0:r1, c0:c1] = h_floor
-    oc[r0:r1, c0:c1] = 0.0
-    ok[r0:r1, c0:c1] = FULL
-    os_[r0:r1, c0:c1] = FULL
-    nox[r0:r1, c0:c1] = 0.0
-    noy[r0:r1, c0:c1] = 0.0
-    ob = b.copy()
+    oh, oc = h[w0:w1, v0:v1].copy(), c[w0:w1, v0:v1].copy()
+    ok, os_ = k[w0:w1, v0:v1].copy(), s[w0:w1, v0:v1].copy()
+    nox, noy = ox[w0:w1, v0:v1].copy(), oy[w0:w1, v0:v1].copy()
+    ob = b[w0:w1, v0:v1].copy()
+    a0, a1, e0, e1 = r0 - w0, r1 - w0, c0 - v0, c1 - v0
+    oh[a0:a1, e0:e1] = h_floor
+    oc[a0:a1, e0:e1] = 0.0
+    ok[a0:a1, e0:e1] = FULL
+    os_[a0:a1, e0:e1] = FULL
+    nox[a0:a1, e0:e1] = 0.0
+    noy[a0:a1, e0:e1] = 0.0
     dist = math.hypot(dx, dy)
     for r in range(r0, r1):
         for q in range(c0, c1):
@@ -66,41 +73,51 @@ def _shift(h, c, k, s, b, ox, oy, rows, cols, cs, dx, dy, dth, h_floor,
                 tr = int(math.floor(fy + 0.5))
                 if tr < 0 or tr >= rows or tc < 0 or tc >= cols:
                     continue
+                if tr < w0 or tr >= w1 or tc < v0 or tc >= v1:
+                    return False
+                tr -= w0
+                tc -= v0
                 if oh[tr, tc] <= h_floor or (val > oh[tr, tc] and n == 1):
                     if oh[tr, tc] > h_floor:
                         d = abs(wrap(nc - oc[tr, tc]))
                         if d >= sq + os_[tr, tc] and oh[tr, tc] > ob[tr, tc]:
                             ob[tr, tc] = oh[tr, tc]
                     oh[tr, tc], oc[tr, tc], ok[tr, tc], os_[tr, tc] = val, nc, kq, sq
-                    nox[tr, tc], noy[tr, tc] = fx - tc, fy - tr
+                    nox[tr, tc], noy[tr, tc] = fx - (tc + v0), fy - (tr + w0)
                 else:
                     keep = oh[tr, tc] >= val
-                    a1, a2, a3, a4, a5 = trap_union(oh[tr, tc], oc[tr, tc], ok[tr, tc],
-                                                    os_[tr, tc], val, nc, kq, sq)
-                    oh[tr, tc], oc[tr, tc], ok[tr, tc], os_[tr, tc] = a1, a2, a3, a4
+                    a1_, a2, a3, a4, a5 = trap_union(oh[tr, tc], oc[tr, tc], ok[tr, tc],
+                                                     os_[tr, tc], val, nc, kq, sq)
+                    oh[tr, tc], oc[tr, tc], ok[tr, tc], os_[tr, tc] = a1_, a2, a3, a4
                     if not keep:
-                        nox[tr, tc], noy[tr, tc] = fx - tc, fy - tr
+                        nox[tr, tc], noy[tr, tc] = fx - (tc + v0), fy - (tr + w0)
                     if a5 > ob[tr, tc]:
                         ob[tr, tc] = a5
-    return oh, oc, ok, os_, ob, nox, noy
+    h[w0:w1, v0:v1], c[w0:w1, v0:v1], k[w0:w1, v0:v1], s[w0:w1, v0:v1] = oh, oc, ok, os_
+    b[w0:w1, v0:v1], ox[w0:w1, v0:v1], oy[w0:w1, v0:v1] = ob, nox, noy
+    return True
 
 
 @njit(cache=True)
 def _shift2(h, c, k, s, h2, c2, k2, s2, b, ox, oy, rows, cols, cs, dx, dy, dth, h_floor,
-            r0, r1, c0, c1):  # noqa: ANN001, ANN202
+            r0, r1, c0, c1, w0, w1, v0, v1):  # noqa: ANN001, ANN202
     """``_shift`` for two hypotheses per cell: both slots move, each along its own headings,
     and land by :func:`~fuzzyseg_cli.grid.belief.insert2` (a disjoint one keeps the second
     slot instead of becoming the bias)."""
-    oh, oc, ok, os_, nox, noy = h.copy(), c.copy(), k.copy(), s.copy(), ox.copy(), oy.copy()
-    oh2, oc2, ok2, os2 = h2.copy(), c2.copy(), k2.copy(), s2.copy()
-    oh[r0:r1, c0:c1] = h_floor
-    oc[r0:r1, c0:c1] = 0.0
-    ok[r0:r1, c0:c1] = FULL
-    os_[r0:r1, c0:c1] = FULL
-    oh2[r0:r1, c0:c1] = 0.0
-    nox[r0:r1, c0:c1] = 0.0
-    noy[r0:r1, c0:c1] = 0.0
-    ob = b.copy()
+    oh, oc = h[w0:w1, v0:v1].copy(), c[w0:w1, v0:v1].copy()
+    ok, os_ = k[w0:w1, v0:v1].copy(), s[w0:w1, v0:v1].copy()
+    nox, noy = ox[w0:w1, v0:v1].copy(), oy[w0:w1, v0:v1].copy()
+    oh2, oc2 = h2[w0:w1, v0:v1].copy(), c2[w0:w1, v0:v1].copy()
+    ok2, os2 = k2[w0:w1, v0:v1].copy(), s2[w0:w1, v0:v1].copy()
+    ob = b[w0:w1, v0:v1].copy()
+    a0, a1, e0, e1 = r0 - w0, r1 - w0, c0 - v0, c1 - v0
+    oh[a0:a1, e0:e1] = h_floor
+    oc[a0:a1, e0:e1] = 0.0
+    ok[a0:a1, e0:e1] = FULL
+    os_[a0:a1, e0:e1] = FULL
+    oh2[a0:a1, e0:e1] = 0.0
+    nox[a0:a1, e0:e1] = 0.0
+    noy[a0:a1, e0:e1] = 0.0
     dist = math.hypot(dx, dy)
     for r in range(r0, r1):
         for q in range(c0, c1):
@@ -128,16 +145,21 @@ def _shift2(h, c, k, s, h2, c2, k2, s2, b, ox, oy, rows, cols, cs, dx, dy, dth, 
                     tr = int(math.floor(fy + 0.5))
                     if tr < 0 or tr >= rows or tc < 0 or tc >= cols:
                         continue
+                    if tr < w0 or tr >= w1 or tc < v0 or tc >= v1:
+                        return False
+                    ex, ey = fx - tc, fy - tr
+                    tr -= w0
+                    tc -= v0
                     t1 = oh[tr, tc]
                     if t1 <= h_floor:
                         oh[tr, tc], oc[tr, tc], ok[tr, tc], os_[tr, tc] = val, nc, kq, sq
-                        nox[tr, tc], noy[tr, tc] = fx - tc, fy - tr
+                        nox[tr, tc], noy[tr, tc] = ex, ey
                         continue
                     same = overlaps(oc[tr, tc], ok[tr, tc], os_[tr, tc], nc, kq, sq)
                     if same and n == 1 and val > t1:
                         # a sharper single move replaces the slot it overlaps (as ``_shift``)
                         oh[tr, tc], oc[tr, tc], ok[tr, tc], os_[tr, tc] = val, nc, kq, sq
-                        nox[tr, tc], noy[tr, tc] = fx - tc, fy - tr
+                        nox[tr, tc], noy[tr, tc] = ex, ey
                         if oh2[tr, tc] > 0.0 and overlaps(nc, kq, sq, oc2[tr, tc],
                                                           ok2[tr, tc], os2[tr, tc]):
                             oh2[tr, tc] = 0.0
@@ -145,12 +167,16 @@ def _shift2(h, c, k, s, h2, c2, k2, s2, b, ox, oy, rows, cols, cs, dx, dy, dth, 
                     a = insert2(t1, oc[tr, tc], ok[tr, tc], os_[tr, tc], oh2[tr, tc],
                                 oc2[tr, tc], ok2[tr, tc], os2[tr, tc], val, nc, kq, sq, 0.0)
                     if a[0] > t1:
-                        nox[tr, tc], noy[tr, tc] = fx - tc, fy - tr
+                        nox[tr, tc], noy[tr, tc] = ex, ey
                     oh[tr, tc], oc[tr, tc], ok[tr, tc], os_[tr, tc] = a[0], a[1], a[2], a[3]
                     oh2[tr, tc], oc2[tr, tc], ok2[tr, tc], os2[tr, tc] = a[4], a[5], a[6], a[7]
                     if a[8] > ob[tr, tc]:
                         ob[tr, tc] = a[8]
-    return oh, oc, ok, os_, oh2, oc2, ok2, os2, ob, nox, noy
+    h[w0:w1, v0:v1], c[w0:w1, v0:v1], k[w0:w1, v0:v1], s[w0:w1, v0:v1] = oh, oc, ok, os_
+    h2[w0:w1, v0:v1], c2[w0:w1, v0:v1], k2[w0:w1, v0:v1] = oh2, oc2, ok2
+    s2[w0:w1, v0:v1], b[w0:w1, v0:v1] = os2, ob
+    ox[w0:w1, v0:v1], oy[w0:w1, v0:v1] = nox, noy
+    return True
 
 
 @njit(cache=True)
@@ -159,11 +185,15 @@ def _dilate_rows2(h, c, k, s, h2, c2, k2, s2, ox, oy, radius, r0, r1, c0, c1
     """``_dilate_rows`` for two hypotheses: slot 1 takes the highest first hypothesis in
     reach; slot 2 the highest hypothesis in reach (either slot) disjoint from it."""
     cols = h.shape[1]
-    oh, oc, ok, os_ = h.copy(), c.copy(), k.copy(), s.copy()
-    oh2, oc2, ok2, os2 = h2.copy(), c2.copy(), k2.copy(), s2.copy()
-    nox, noy = ox.copy(), oy.copy()
+    oh, oc = h[r0:r1, c0:c1].copy(), c[r0:r1, c0:c1].copy()
+    ok, os_ = k[r0:r1, c0:c1].copy(), s[r0:r1, c0:c1].copy()
+    oh2, oc2 = h2[r0:r1, c0:c1].copy(), c2[r0:r1, c0:c1].copy()
+    ok2, os2 = k2[r0:r1, c0:c1].copy(), s2[r0:r1, c0:c1].copy()
+    nox, noy = ox[r0:r1, c0:c1].copy(), oy[r0:r1, c0:c1].copy()
     for r in range(r0, r1):
+        i = r - r0
         for q in range(c0, c1):
+            j = q - c0
             lo, hi = max(0, q - radius), min(cols, q + radius + 1)
             best = q
             for t in range(lo, hi):
@@ -171,8 +201,8 @@ def _dilate_rows2(h, c, k, s, h2, c2, k2, s2, ox, oy, radius, r0, r1, c0, c1
                     best = t
             bc, bk, bs = c[r, best], k[r, best], s[r, best]
             if best != q:
-                oh[r, q], oc[r, q], ok[r, q], os_[r, q] = h[r, best], bc, bk, bs
-                nox[r, q], noy[r, q] = 0.0, 0.0
+                oh[i, j], oc[i, j], ok[i, j], os_[i, j] = h[r, best], bc, bk, bs
+                nox[i, j], noy[i, j] = 0.0, 0.0
             v2, w2, x2, y2 = 0.0, 0.0, 0.0, 0.0
             for t in range(lo, hi):
                 if h[r, t] > v2 and t != best and not overlaps(bc, bk, bs, c[r, t], k[r, t],
@@ -180,56 +210,108 @@ def _dilate_rows2(h, c, k, s, h2, c2, k2, s2, ox, oy, radius, r0, r1, c0, c1
                     v2, w2, x2, y2 = h[r, t], c[r, t], k[r, t], s[r, t]
                 if h2[r, t] > v2 and not overlaps(bc, bk, bs, c2[r, t], k2[r, t], s2[r, t]):
                     v2, w2, x2, y2 = h2[r, t], c2[r, t], k2[r, t], s2[r, t]
-            oh2[r, q], oc2[r, q], ok2[r, q], os2[r, q] = v2, w2, x2, y2
-    return oh, oc, ok, os_, oh2, oc2, ok2, os2, nox, noy
+            oh2[i, j], oc2[i, j], ok2[i, j], os2[i, j] = v2, w2, x2, y2
+    h[r0:r1, c0:c1], c[r0:r1, c0:c1], k[r0:r1, c0:c1], s[r0:r1, c0:c1] = oh, oc, ok, os_
+    h2[r0:r1, c0:c1], c2[r0:r1, c0:c1], k2[r0:r1, c0:c1] = oh2, oc2, ok2
+    s2[r0:r1, c0:c1], ox[r0:r1, c0:c1], oy[r0:r1, c0:c1] = os2, nox, noy
 
 
 @njit(cache=True)
 def _dilate_rows(h, c, k, s, ox, oy, radius, r0, r1, c0, c1):  # noqa: ANN001, ANN202
-    """Flat grey-scale dilation along each row, carrying the maximum's heading set; a cell
-    that takes a neighbour's value is a new hypothesis at its own centre.
-    Only cells in rows r0..r1-1, cols c0..c1-1 are computed."""
+    """Flat grey-scale dilation along each row, in place, carrying the maximum's heading
+    set; a cell that takes a neighbour's value is a new hypothesis at its own centre.
+    Only cells in rows r0..r1-1, cols c0..c1-1 change (computed aside, written back)."""
     cols = h.shape[1]
-    oh, oc, ok, os_ = h.copy(), c.copy(), k.copy(), s.copy()
-    nox, noy = ox.copy(), oy.copy()
+    oh, oc = h[r0:r1, c0:c1].copy(), c[r0:r1, c0:c1].copy()
+    ok, os_ = k[r0:r1, c0:c1].copy(), s[r0:r1, c0:c1].copy()
+    nox, noy = ox[r0:r1, c0:c1].copy(), oy[r0:r1, c0:c1].copy()
     for r in range(r0, r1):
+        i = r - r0
         for q in range(c0, c1):
+            j = q - c0
             best = q
             for t in range(max(0, q - radius), min(cols, q + radius + 1)):
                 if h[r, t] > h[r, best]:
                     best = t
             if best != q:
-                oh[r, q], oc[r, q] = h[r, best], c[r, best]
-                ok[r, q], os_[r, q] = k[r, best], s[r, best]
-                nox[r, q], noy[r, q] = 0.0, 0.0
-    return oh, oc, ok, os_, nox, noy
+                oh[i, j], oc[i, j] = h[r, best], c[r, best]
+                ok[i, j], os_[i, j] = k[r, best], s[r, best]
+                nox[i, j], noy[i, j] = 0.0, 0.0
+    h[r0:r1, c0:c1], c[r0:r1, c0:c1], k[r0:r1, c0:c1], s[r0:r1, c0:c1] = oh, oc, ok, os_
+    ox[r0:r1, c0:c1], oy[r0:r1, c0:c1] = nox, noy
 
 
 def _dilate(arrays: tuple[np.ndarray, ...], radius: int,
-            window: tuple[int, int, int, int]) -> tuple[np.ndarray, ...]:
-    """The separable square dilation: along rows, then along columns (on the transpose).
-    Six arrays (h, c, k, s, ox, oy): one hypothesis per cell; ten (slot 2 after slot 1):
-    two."""
+            window: tuple[int, int, int, int]) -> None:
+    """The separable square dilation, in place: along rows, then along columns (on the
+    transposed views). Six arrays (h, c, k, s, ox, oy): one hypothesis per cell; ten (slot 2
+    after slot 1): two."""
     r0, r1, c0, c1 = window
     rows_pass = _dilate_rows if len(arrays) == 6 else _dilate_rows2
-    arrays = rows_pass(*arrays, radius, r0, r1, c0, c1)
-    cols_first = rows_pass(*(np.ascontiguousarray(a.T) for a in arrays), radius,
-                           c0, c1, r0, r1)
-    return tuple(np.ascontiguousarray(a.T) for a in cols_first)
+    rows_pass(*arrays, radius, r0, r1, c0, c1)
+    rows_pass(*(a.T for a in arrays), radius, c0, c1, r0, r1)
 
 
 @njit(cache=True)
-def _widen(k, s, add_k, add_s):  # noqa: ANN001, ANN202
-    kf, sf = k.reshape(-1), s.reshape(-1)
-    for i in range(kf.size):
-        if kf[i] >= FULL:
-            continue
-        kk = kf[i] + add_k
-        ss = max(sf[i] + add_s, kk)
-        if kk >= FULL:
-            kk, ss = FULL, FULL
-        kf[i] = kk
-        sf[i] = min(ss, FULL)
+def _widen(k, s, add_k, add_s, r0, r1, c0, c1):  # noqa: ANN001, ANN202
+    """Widen every heading trapezoid of rows r0..r1-1, cols c0..c1-1 (a full one stays
+    full, so a cell outside that holds one is left alone). Returns the rectangle of the
+    cells whose set is still not full: what the next call must cover."""
+    d0, d1, e0, e1 = r1, r0, c1, c0
+    for r in range(r0, r1):
+        for q in range(c0, c1):
+            if k[r, q] >= FULL:
+                continue
+            k[r, q], s[r, q] = _widened(k[r, q], s[r, q], add_k, add_s)
+            if k[r, q] < FULL:
+                d0, d1, e0, e1 = min(d0, r), max(d1, r + 1), min(e0, q), max(e1, q + 1)
+    return d0, d1, e0, e1
+
+
+@njit(cache=True)
+def _widen2(h, c, k, s, h2, c2, k2, s2, add_k, add_s, r0, r1, c0, c1
+            ):  # noqa: ANN001, ANN202
+    """``_widen`` for two hypotheses per cell, then ``_tidy2`` of each cell. A second slot's
+    set is only ever read while its height is positive (a slot that becomes non-empty gets
+    its set written with its height), so an empty one is not widened: a cell outside the
+    rectangle with a full first set then has an empty second slot (the two would overlap
+    and merge) and neither step changes it. Returns the rectangle of the cells whose first
+    set is not full."""
+    d0, d1, e0, e1 = r1, r0, c1, c0
+    for r in range(r0, r1):
+        for q in range(c0, c1):
+            if k[r, q] < FULL:
+                k[r, q], s[r, q] = _widened(k[r, q], s[r, q], add_k, add_s)
+            if h2[r, q] > 0.0:
+                if k2[r, q] < FULL:
+                    k2[r, q], s2[r, q] = _widened(k2[r, q], s2[r, q], add_k, add_s)
+                _tidy_cell(h, c, k, s, h2, c2, k2, s2, r, q)
+            if k[r, q] < FULL:
+                d0, d1, e0, e1 = min(d0, r), max(d1, r + 1), min(e0, q), max(e1, q + 1)
+    return d0, d1, e0, e1
+
+
+@njit(cache=True, inline="always")
+def _widened(k, s, add_k, add_s):  # noqa: ANN001, ANN202
+    kk = k + add_k
+    ss = max(s + add_s, kk)
+    if kk >= FULL:
+        kk, ss = FULL, FULL
+    return kk, min(ss, FULL)
+
+
+@njit(cache=True, inline="always")
+def _tidy_cell(h, c, k, s, h2, c2, k2, s2, r, q):  # noqa: ANN001, ANN202
+    """Keep the two slots of one cell as the belief reads them: slot 2 lower, disjoint from
+    slot 1 (widening may make them overlap: then they merge)."""
+    if overlaps(c[r, q], k[r, q], s[r, q], c2[r, q], k2[r, q], s2[r, q]):
+        a, b, d, e, _ = trap_union(h[r, q], c[r, q], k[r, q], s[r, q], h2[r, q], c2[r, q],
+                                   k2[r, q], s2[r, q])
+        h[r, q], c[r, q], k[r, q], s[r, q] = a, b, d, e
+        h2[r, q] = 0.0
+    elif h2[r, q] > h[r, q]:
+        h[r, q], c[r, q], k[r, q], s[r, q], h2[r, q], c2[r, q], k2[r, q], s2[r, q] = (
+            h2[r, q], c2[r, q], k2[r, q], s2[r, q], h[r, q], c[r, q], k[r, q], s[r, q])
 
 
 def predict(grid: PossibilityGrid, delta: np.ndarray, config: GridConfig,
@@ -264,46 +346,49 @@ def predict(grid: PossibilityGrid, delta: np.ndarray, config: GridConfig,
     base = math.radians(config.heading_blur_min_deg) + math.radians(config.heading_per_m_deg) * dist
     add_k = config.heading_core_per_rad * turn + base
     add_s = config.heading_support_per_rad * turn + base
-    if config.belief == "paper":
-        h, c, k, s, bias, ox, oy = _shift(grid.height, grid.heading, grid.core, grid.support,
-                                          grid.bias, grid.offset_x, grid.offset_y, rows, cols,
-                                          cs, dx, dy, dth, float(config.height_floor),
-                                          r0, r1, c0, c1)
-        if radius >= 1:
-            h, c, k, s, ox, oy = _dilate((h, c, k, s, ox, oy), radius, (r0, r1, c0, c1))
-        _widen(k, s, add_k, add_s)
-        grid.height, grid.heading, grid.core, grid.support, grid.bias = h, c, k, s, bias
-        grid.offset_x, grid.offset_y, grid.blur_debt = ox, oy, debt
-        return
-    h, c, k, s, h2, c2, k2, s2, bias, ox, oy = _shift2(
-        grid.height, grid.heading, grid.core, grid.support, grid.height2, grid.heading2,
-        grid.core2, grid.support2, grid.bias, grid.offset_x, grid.offset_y, rows, cols, cs,
-        dx, dy, dth, float(config.height_floor), r0, r1, c0, c1)
+    # every target lies within the increment plus one cell of its source (the sub-cell
+    # offsets are within half a cell): only that block changes
+    reach = int(math.ceil(dist / cs)) + 2
+    block = (max(0, r0 - reach), min(rows, r1 + reach), max(0, c0 - reach), min(cols, c1 + reach))
+    paper = config.belief == "paper"
+    hf = float(config.height_floor)
+    if paper:
+        arrays = (grid.height, grid.heading, grid.core, grid.support, grid.offset_x,
+                  grid.offset_y)
+        args = (grid.height, grid.heading, grid.core, grid.support, grid.bias, grid.offset_x,
+                grid.offset_y, rows, cols, cs, dx, dy, dth, hf, r0, r1, c0, c1)
+        if not _shift(*args, *block):
+            _shift(*args, 0, rows, 0, cols)
+            block = (0, rows, 0, cols)
+    else:
+        arrays = (grid.height, grid.heading, grid.core, grid.support, grid.height2,
+                  grid.heading2, grid.core2, grid.support2, grid.offset_x, grid.offset_y)
+        args = (grid.height, grid.heading, grid.core, grid.support, grid.height2,
+                grid.heading2, grid.core2, grid.support2, grid.bias, grid.offset_x,
+                grid.offset_y, rows, cols, cs, dx, dy, dth, hf, r0, r1, c0, c1)
+        if not _shift2(*args, *block):
+            _shift2(*args, 0, rows, 0, cols)
+            block = (0, rows, 0, cols)
     if radius >= 1:
-        h, c, k, s, h2, c2, k2, s2, ox, oy = _dilate((h, c, k, s, h2, c2, k2, s2, ox, oy),
-                                                     radius, (r0, r1, c0, c1))
-    _widen(k, s, add_k, add_s)
-    _widen(k2, s2, add_k, add_s)
-    _tidy2(h, c, k, s, h2, c2, k2, s2)
-    grid.height, grid.heading, grid.core, grid.support, grid.bias = h, c, k, s, bias
-    grid.height2, grid.heading2, grid.core2, grid.support2 = h2, c2, k2, s2
-    grid.offset_x, grid.offset_y, grid.blur_debt = ox, oy, debt
+        _dilate(arrays, radius, (r0, r1, c0, c1))
+    # the heading widening: every cell whose set is not full (outside the moved block,
+    # those of grid.unfull, kept up to date by predict and update)
+    wide = block if grid.unfull is None else _union(block, grid.unfull)
+    if paper:
+        rect = _widen(grid.core, grid.support, add_k, add_s, *wide)
+    else:
+        rect = _widen2(grid.height, grid.heading, grid.core, grid.support, grid.height2,
+                       grid.heading2, grid.core2, grid.support2, add_k, add_s, *wide)
+    grid.unfull = rect if grid.unfull is not None or wide == (0, rows, 0, cols) else None
+    grid.blur_debt = debt
 
 
-@njit(cache=True)
-def _tidy2(h, c, k, s, h2, c2, k2, s2):  # noqa: ANN001, ANN202
-    """Keep the two slots as the belief reads them: slot 2 lower, disjoint from slot 1
-    (widening may make them overlap: then they merge)."""
-    hf, cf, kf, sf = h.reshape(-1), c.reshape(-1), k.reshape(-1), s.reshape(-1)
-    h2f, c2f, k2f, s2f = h2.reshape(-1), c2.reshape(-1), k2.reshape(-1), s2.reshape(-1)
-    for i in range(hf.size):
-        if h2f[i] <= 0.0:
-            continue
-        if overlaps(cf[i], kf[i], sf[i], c2f[i], k2f[i], s2f[i]):
-            a, b, d, e, _ = trap_union(hf[i], cf[i], kf[i], sf[i], h2f[i], c2f[i], k2f[i],
-                                       s2f[i])
-            hf[i], cf[i], kf[i], sf[i] = a, b, d, e
-            h2f[i] = 0.0
-        elif h2f[i] > hf[i]:
-            hf[i], cf[i], kf[i], sf[i], h2f[i], c2f[i], k2f[i], s2f[i] = (
-                h2f[i], c2f[i], k2f[i], s2f[i], hf[i], cf[i], kf[i], sf[i])
+def _union(a: tuple[int, int, int, int], b: tuple[int, int, int, int]
+           ) -> tuple[int, int, int, int]:
+    """The bounding rectangle of two (half-open) rectangles; an empty one (r0 ≥ r1 or
+    c0 ≥ c1) adds nothing."""
+    if b[0] >= b[1] or b[2] >= b[3]:
+        return a
+    if a[0] >= a[1] or a[2] >= a[3]:
+        return b
+    return min(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), max(a[3], b[3])

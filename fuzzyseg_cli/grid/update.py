@@ -31,6 +31,17 @@ from .observe import SensorModel
 
 
 @njit(cache=True)
+def _marks(cells, cols, r0, r1, c0, c1):  # noqa: ANN001, ANN202
+    """Which cells of the window (rows r0..r1-1, cols c0..c1-1) the observation touches."""
+    mark = np.zeros((max(r1 - r0, 0), max(c1 - c0, 0)), np.bool_)
+    for i in range(len(cells)):
+        r, q = cells[i] // cols, cells[i] % cols
+        if r0 <= r < r1 and c0 <= q < c1:
+            mark[r - r0, q - c0] = True
+    return mark
+
+
+@njit(cache=True)
 def _cell_product(hq, cq, kq, sq, bq, sh, sc, sk, ss_, low, f, kmin, smin):  # noqa: ANN001, ANN202
     """The product of one cell's belief with S(·|r) there: ``(h, c, k, s, b)``."""
     fq = max(f, low)  # this cell's floor of S: headings of dropped hypotheses
@@ -122,13 +133,11 @@ def _update2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2, oc2, ok
              ):  # noqa: ANN001, ANN202
     """``_update`` with two hypotheses per cell (``grid.belief = "hypotheses"``)."""
     n = h.size
-    mark = np.zeros(n, np.bool_)
-    for i in range(len(cells)):
-        mark[cells[i]] = True
+    mark = _marks(cells, cols, r0, r1, c0, c1)
     m = 0.0
     for r in range(r0, r1):
         for q in range(r * cols + c0, r * cols + c1):
-            if not mark[q] and h[q] * f > m:
+            if not mark[r - r0, q - r * cols - c0] and h[q] * f > m:
                 m = h[q] * f
     for i in range(len(cells)):
         q = cells[i]
@@ -141,7 +150,7 @@ def _update2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2, oc2, ok
         return m, False
     for r in range(r0, r1):
         for q in range(r * cols + c0, r * cols + c1):
-            if not mark[q]:
+            if not mark[r - r0, q - r * cols - c0]:
                 h[q] = h[q] * f
                 h2[q] = h2[q] * f
                 b[q] = b[q] * f
@@ -173,14 +182,12 @@ def _update(h, c, k, s, b, cells, oh, oc, ok, os_, low, f, h_floor, b_floor, con
     """The product update restricted to the window rows r0..r1-1, cols c0..c1-1 (every
     cell outside it is negligible: h and b at most the window threshold)."""
     n = h.size
-    mark = np.zeros(n, np.bool_)
-    for i in range(len(cells)):
-        mark[cells[i]] = True
+    mark = _marks(cells, cols, r0, r1, c0, c1)
     # dry pass: the highest possibility after the product, before normalisation
     m = 0.0
     for r in range(r0, r1):
         for q in range(r * cols + c0, r * cols + c1):
-            if not mark[q] and h[q] * f > m:
+            if not mark[r - r0, q - r * cols - c0] and h[q] * f > m:
                 m = h[q] * f
     for i in range(len(cells)):
         q = cells[i]
@@ -192,7 +199,7 @@ def _update(h, c, k, s, b, cells, oh, oc, ok, os_, low, f, h_floor, b_floor, con
         return m, False  # the observation contradicts the whole belief: an outlier
     for r in range(r0, r1):
         for q in range(r * cols + c0, r * cols + c1):
-            if not mark[q]:  # untouched cells: h·f, b·f
+            if not mark[r - r0, q - r * cols - c0]:  # untouched cells: h·f, b·f
                 h[q] = h[q] * f
                 b[q] = b[q] * f
     for i in range(len(cells)):
@@ -242,6 +249,7 @@ def update(grid: PossibilityGrid, model: SensorModel, config: GridConfig,
             float(config.conflict_to_bias), float(config.outlier_gate) if gate else 0.0,
             cols, r0, r1, c0, c1, math.radians(config.heading_core_min_deg),
             math.radians(config.heading_support_min_deg))
+        _note_written(grid, model.cells, cols, (r0, r1, c0, c1), applied)
         return float(m), bool(applied)
     m, applied = _update(grid.height.reshape(-1), grid.heading.reshape(-1),
                          grid.core.reshape(-1), grid.support.reshape(-1), grid.bias.reshape(-1),
@@ -251,7 +259,24 @@ def update(grid: PossibilityGrid, model: SensorModel, config: GridConfig,
                          float(config.outlier_gate) if gate else 0.0, cols, r0, r1, c0, c1,
                          math.radians(config.heading_core_min_deg),
                          math.radians(config.heading_support_min_deg))
+    _note_written(grid, model.cells, cols, (r0, r1, c0, c1), applied)
     return float(m), bool(applied)
+
+
+def _note_written(grid: PossibilityGrid, cells: np.ndarray, cols: int,
+                  window: tuple[int, int, int, int], applied: bool) -> None:
+    """Widen ``grid.unfull`` (the rectangle outside which every heading set is full, kept
+    for predict) by the cells the update wrote: the window and the observed cells."""
+    if not applied or grid.unfull is None:
+        return
+    from .predict import _union
+
+    rect = _union(grid.unfull, window)
+    if len(cells):
+        rr = cells // cols
+        rect = _union(rect, (int(rr.min()), int(rr.max()) + 1, int((cells % cols).min()),
+                             int((cells % cols).max()) + 1))
+    grid.unfull = rect
 
 
 def moved_enough(delta: np.ndarray, config: GridConfig) -> bool:
