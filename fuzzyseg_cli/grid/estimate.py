@@ -32,7 +32,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
+from numba import njit
 
 from ..config import GridConfig
 from ..geometry import wrap_angle
@@ -162,6 +162,76 @@ def _tracked(grid: PossibilityGrid, top: np.ndarray, prior: np.ndarray, radius: 
     return _centre(grid, rr[near], cc[near], px[near], py[near], float(prior[2]), level)
 
 
+@njit(cache=True)
+def _scan(h, b, h2, thr):  # noqa: ANN001, ANN202
+    """One pass over the grid: ``(max h, its row, its col (the first in row-major order),
+    max b, rows b0, b1 and cols b2, b3 of the cells with h or b ≥ thr, rows t0, t1 and
+    cols t2, t3 of those with h or h2 ≥ thr)`` (rectangles half-open)."""
+    rows, cols = h.shape
+    hmax, bmax = h[0, 0], b[0, 0]
+    rm, cm = 0, 0
+    ex = np.array([rows, -1, cols, -1, rows, -1, cols, -1])
+    for r in range(rows):
+        for q in range(cols):
+            v = h[r, q]
+            if v > hmax:
+                hmax, rm, cm = v, r, q
+            if b[r, q] > bmax:
+                bmax = b[r, q]
+            if v >= thr or b[r, q] >= thr:
+                ex[0], ex[1] = min(ex[0], r), max(ex[1], r)
+                ex[2], ex[3] = min(ex[2], q), max(ex[3], q)
+            if v >= thr or h2[r, q] >= thr:
+                ex[4], ex[5] = min(ex[4], r), max(ex[5], r)
+                ex[6], ex[7] = min(ex[6], q), max(ex[7], q)
+    return (hmax, rm, cm, bmax, ex[0], ex[1] + 1, ex[2], ex[3] + 1, ex[4], max(ex[5] + 1, ex[4]),
+            ex[6], max(ex[7] + 1, ex[6]))
+
+
+@njit(cache=True)
+def _blob(h, level, r0, c0):  # noqa: ANN001, ANN202
+    """Rows and cols (row-major order) of the cells with ``h ≥ level`` connected to
+    (r0, c0) when each is grown by one cell (a 3 × 3 square) and the squares are joined
+    8-connected: two such cells belong together when at most 3 cells apart in row and in
+    col. A flood fill from (r0, c0); only the cells it reaches are visited."""
+    rows, cols = h.shape
+    seen = {(r0, c0): True}  # noqa: RUF025
+    stack = [(r0, c0)]
+    lo_r, hi_r, lo_c, hi_c = r0, r0, c0, c0
+    while stack:
+        r, q = stack.pop()
+        lo_r, hi_r, lo_c, hi_c = min(lo_r, r), max(hi_r, r), min(lo_c, q), max(hi_c, q)
+        for t in range(max(0, r - 3), min(rows, r + 4)):
+            for u in range(max(0, q - 3), min(cols, q + 4)):
+                if h[t, u] >= level and (t, u) not in seen:
+                    seen[(t, u)] = True
+                    stack.append((t, u))
+    n = len(seen)
+    rr, cc = np.empty(n, np.int64), np.empty(n, np.int64)
+    i = 0
+    for r in range(lo_r, hi_r + 1):
+        for q in range(lo_c, hi_c + 1):
+            if (r, q) in seen:
+                rr[i], cc[i] = r, q
+                i += 1
+    return rr, cc
+
+
+@njit(cache=True)
+def _max_outside(h, r0, r1, c0, c1):  # noqa: ANN001, ANN202
+    """The highest h outside rows r0..r1-1 × cols c0..c1-1 (0 when there is none)."""
+    rows, cols = h.shape
+    m = np.float32(0.0)
+    for r in range(rows):
+        inside = r0 <= r < r1
+        for q in range(cols):
+            if inside and c0 <= q < c1:
+                continue
+            if h[r, q] > m:
+                m = h[r, q]
+    return m
+
+
 def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None = None
              ) -> Estimate:
     """The :class:`Estimate` of ``grid`` (frame ``map``).
@@ -171,26 +241,25 @@ def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None
     h = grid.height
     cs = grid.cell_size
     xs, ys = grid.cell_centres()
-    hmax = float(h.max())
-    bmax = float(grid.bias.max())
-    top = h >= config.peak_threshold * max(hmax, 1e-12)
-    # the region of highest possibility: the connected blob of top cells holding the maximum
-    # (cells up to one cell apart belong to one blob: a plateau one cell wide along a
-    # corridor dips below the threshold here and there without being two hypotheses)
-    labels, _ = ndimage.label(ndimage.binary_dilation(top, np.ones((3, 3), bool)),
-                              structure=np.ones((3, 3), bool))
-    r_max, c_max = np.unravel_index(int(np.argmax(h)), h.shape)
-    rr, cc = np.nonzero(top & (labels == labels[r_max, c_max]))
-    px, py = _mass_positions(grid, rr, cc)
+    thr = config.box_threshold
+    # one pass: the highest height (and its first cell), the highest bias, the extents of
+    # the box's cells and of the cells whose heights reach the box's threshold
+    scan = _scan(h, grid.bias, grid.height2, np.float32(thr))
+    hmax, bmax = float(scan[0]), float(scan[3])
+    r_max, c_max = int(scan[1]), int(scan[2])
     level = config.peak_threshold * max(hmax, 1e-12)  # a second hypothesis this high counts
+    # the region of highest possibility: the connected blob of top cells (h ≥ level) holding
+    # the maximum (cells up to one cell apart belong to one blob: a plateau one cell wide
+    # along a corridor dips below the threshold here and there without being two
+    # hypotheses), in row-major order
+    rr, cc = _blob(h, np.float32(level), r_max, c_max)
+    px, py = _mass_positions(grid, rr, cc)
     x, y, theta = _centre(grid, rr, cc, px, py, float(grid.heading[r_max, c_max]), level)
     # a rival: the highest cell farther than rival_distance from the blob
     reach = int(math.ceil(config.rival_distance / cs))
     rows, cols = h.shape
-    rest = h.copy()
-    rest[max(0, rr.min() - reach):min(rows, rr.max() + reach + 1),
-         max(0, cc.min() - reach):min(cols, cc.max() + reach + 1)] = 0.0
-    rival = float(rest.max())
+    rival = float(_max_outside(h, max(0, rr.min() - reach), min(rows, rr.max() + reach + 1),
+                               max(0, cc.min() - reach), min(cols, cc.max() + reach + 1)))
     area = len(rr) * cs * cs
     reliability = max(0.0, hmax - max(bmax, rival)) * min(1.0, config.peak_area_ref
                                                            / max(area, 1e-12))
@@ -198,17 +267,19 @@ def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None
                and py.max() - py.min() + cs <= config.blob_size + 1e-9)
     converged = bool(reliability >= config.reliability_threshold and compact
                      and rival < config.rival_ratio * hmax)
-    # box
-    thr = config.box_threshold
-    inbox = (h >= thr) | (grid.bias >= thr)
-    br, bc = np.nonzero(inbox)
-    box_x = np.array([xs[bc].min() - 1.5 * cs, xs[bc].max() + 1.5 * cs])  # one cell of slack
-    box_y = np.array([ys[br].min() - 1.5 * cs, ys[br].max() + 1.5 * cs])
+    # box: the cells whose possibility max(b, h) reaches box_threshold (rows b0..b1-1,
+    # cols b2..b3-1 hold them all)
+    b0, b1, b2, b3 = (int(v) for v in scan[4:8])
+    box_x = np.array([xs[b2] - 1.5 * cs, xs[b3 - 1] + 1.5 * cs])  # one cell of slack
+    box_y = np.array([ys[b0] - 1.5 * cs, ys[b1 - 1] + 1.5 * cs])
     if bmax >= thr:
         box_t = (-math.pi, math.pi)
-    else:
-        hr, hc = np.nonzero(h >= thr)
-        hr2, hc2 = np.nonzero(grid.height2 >= thr)
+    else:  # every height reaching thr lies in rows t0..t1-1, cols t2..t3-1
+        t0, t1, t2, t3 = (int(v) for v in scan[8:12])
+        hw, h2w = h[t0:t1, t2:t3], grid.height2[t0:t1, t2:t3]
+        hr, hc = np.nonzero(hw >= thr)
+        hr2, hc2 = np.nonzero(h2w >= thr)
+        hr, hc, hr2, hc2 = hr + t0, hc + t2, hr2 + t0, hc2 + t2
         hh = np.concatenate([h[hr, hc], grid.height2[hr2, hc2]]).astype(float)
         k = np.concatenate([grid.core[hr, hc], grid.core2[hr2, hc2]]).astype(float)
         s = np.concatenate([grid.support[hr, hc], grid.support2[hr2, hc2]]).astype(float)
@@ -219,6 +290,7 @@ def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None
     if (prior is not None and config.track_radius > 0
             and (math.hypot(x - prior[0], y - prior[1]) > config.track_radius
                  or abs(wrap_angle(theta - prior[2])) > math.radians(config.track_angle_deg))):
+        top = h >= level
         tracked = _tracked(grid, top, np.asarray(prior, float), config.track_radius, level)
         if tracked is not None:
             x, y, theta = tracked
