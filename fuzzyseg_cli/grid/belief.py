@@ -158,15 +158,37 @@ def active_window(grid: PossibilityGrid, threshold: float, margin: int
     when any bias exceeds it. Outside it the belief is negligible, so observation and
     update may skip it (the tracking phase then costs a window, not the map)."""
     rows, cols = grid.shape
-    if threshold <= 0.0 or float(grid.bias.max()) > threshold:
+    if threshold <= 0.0:
         return 0, rows, 0, cols
-    live = grid.height > threshold
-    live_r = np.flatnonzero(live.any(axis=1))
-    live_c = np.flatnonzero(live.any(axis=0))
-    if len(live_r) == 0:
+    # heights compare in float32 (as numpy compares a float32 array with a float)
+    live = _live_extent(grid.height, grid.bias, float(threshold), np.float32(threshold))
+    if live[0] < 0:  # some bias exceeds the threshold, or no height does
         return 0, rows, 0, cols
-    return (max(0, int(live_r[0]) - margin), min(rows, int(live_r[-1]) + margin + 1),
-            max(0, int(live_c[0]) - margin), min(cols, int(live_c[-1]) + margin + 1))
+    return (max(0, live[0] - margin), min(rows, live[1] + margin + 1),
+            max(0, live[2] - margin), min(cols, live[3] + margin + 1))
+
+
+def _kernel(fn):  # noqa: ANN001, ANN202
+    from numba import njit
+    return njit(cache=True)(fn)
+
+
+@_kernel
+def _live_extent(h, b, threshold, thr32):  # noqa: ANN001, ANN202
+    """One pass: the first and last row and col (inclusive) holding a height above
+    ``thr32``; (-1, -1, -1, -1) when none does or some bias exceeds ``threshold``."""
+    rows, cols = h.shape
+    r0, r1, c0, c1 = rows, -1, cols, -1
+    for r in range(rows):
+        for q in range(cols):
+            if b[r, q] > threshold:
+                return -1, -1, -1, -1
+            if h[r, q] > thr32:
+                r0, r1 = min(r0, r), r
+                c0, c1 = min(c0, q), max(c1, q)
+    if r1 < 0:
+        return -1, -1, -1, -1
+    return r0, r1, c0, c1
 
 
 # ------------------------------------------------------------------ scalar kernels (numba)

@@ -32,13 +32,20 @@ from .observe import SensorModel
 
 @njit(cache=True)
 def _marks(cells, cols, r0, r1, c0, c1):  # noqa: ANN001, ANN202
-    """Which cells of the window (rows r0..r1-1, cols c0..c1-1) the observation touches."""
+    """Which cells of the window (rows r0..r1-1, cols c0..c1-1) the observation touches, and
+    whether every touched cell lies in the window and is touched once (then a cell's product
+    computed before the untouched cells are scaled is its product after: both read only
+    the cell itself)."""
     mark = np.zeros((max(r1 - r0, 0), max(c1 - c0, 0)), np.bool_)
+    once = True
     for i in range(len(cells)):
         r, q = cells[i] // cols, cells[i] % cols
         if r0 <= r < r1 and c0 <= q < c1:
+            once = once and not mark[r - r0, q - c0]
             mark[r - r0, q - c0] = True
-    return mark
+        else:
+            once = False
+    return mark, once
 
 
 @njit(cache=True)
@@ -133,17 +140,20 @@ def _update2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2, oc2, ok
              ):  # noqa: ANN001, ANN202
     """``_update`` with two hypotheses per cell (``grid.belief = "hypotheses"``)."""
     n = h.size
-    mark = _marks(cells, cols, r0, r1, c0, c1)
+    mark, once = _marks(cells, cols, r0, r1, c0, c1)
     m = 0.0
     for r in range(r0, r1):
         for q in range(r * cols + c0, r * cols + c1):
             if not mark[r - r0, q - r * cols - c0] and h[q] * f > m:
                 m = h[q] * f
+    prod = np.empty((len(cells), 9))
     for i in range(len(cells)):
         q = cells[i]
         a = _cell_product2(h[q], c[q], k[q], s[q], h2[q], c2[q], k2[q], s2[q], b[q],
                            oh[i], oc[i], ok[i], os_[i], oh2[i], oc2[i], ok2[i], os2[i],
                            low[i], f, kmin, smin)
+        for j in range(9):
+            prod[i, j] = a[j]
         if a[0] > m:
             m = a[0]
     if m < gate:
@@ -156,6 +166,11 @@ def _update2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2, oc2, ok
                 b[q] = b[q] * f
     for i in range(len(cells)):
         q = cells[i]
+        if once:
+            p = prod[i]
+            h[q], c[q], k[q], s[q], h2[q], c2[q], k2[q], s2[q], b[q] = (
+                p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8])
+            continue
         a = _cell_product2(h[q], c[q], k[q], s[q], h2[q], c2[q], k2[q], s2[q], b[q],
                            oh[i], oc[i], ok[i], os_[i], oh2[i], oc2[i], ok2[i], os2[i],
                            low[i], f, kmin, smin)
@@ -182,19 +197,22 @@ def _update(h, c, k, s, b, cells, oh, oc, ok, os_, low, f, h_floor, b_floor, con
     """The product update restricted to the window rows r0..r1-1, cols c0..c1-1 (every
     cell outside it is negligible: h and b at most the window threshold)."""
     n = h.size
-    mark = _marks(cells, cols, r0, r1, c0, c1)
+    mark, once = _marks(cells, cols, r0, r1, c0, c1)
     # dry pass: the highest possibility after the product, before normalisation
     m = 0.0
     for r in range(r0, r1):
         for q in range(r * cols + c0, r * cols + c1):
             if not mark[r - r0, q - r * cols - c0] and h[q] * f > m:
                 m = h[q] * f
+    prod = np.empty((len(cells), 5))
     for i in range(len(cells)):
         q = cells[i]
-        hh, _, _, _, _ = _cell_product(h[q], c[q], k[q], s[q], b[q], oh[i], oc[i], ok[i],
-                                       os_[i], low[i], f, kmin, smin)
-        if hh > m:
-            m = hh
+        a = _cell_product(h[q], c[q], k[q], s[q], b[q], oh[i], oc[i], ok[i], os_[i], low[i], f,
+                          kmin, smin)
+        for j in range(5):
+            prod[i, j] = a[j]
+        if a[0] > m:
+            m = a[0]
     if m < gate:
         return m, False  # the observation contradicts the whole belief: an outlier
     for r in range(r0, r1):
@@ -204,6 +222,10 @@ def _update(h, c, k, s, b, cells, oh, oc, ok, os_, low, f, h_floor, b_floor, con
                 b[q] = b[q] * f
     for i in range(len(cells)):
         q = cells[i]
+        if once:
+            p = prod[i]
+            h[q], c[q], k[q], s[q], b[q] = p[0], p[1], p[2], p[3], p[4]
+            continue
         hh, cc, kk, ss, big = _cell_product(h[q], c[q], k[q], s[q], b[q], oh[i], oc[i], ok[i],
                                             os_[i], low[i], f, kmin, smin)
         h[q], c[q], k[q], s[q], b[q] = hh, cc, kk, ss, big
