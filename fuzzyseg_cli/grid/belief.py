@@ -62,6 +62,10 @@ class PossibilityGrid:
     # second slot, which the heading widening leaves alone; None: not known (the whole
     # grid). Kept by predict and update; code that writes the arrays otherwise sets None.
     unfull: tuple[int, int, int, int] | None = None
+    # (threshold, (r0, r1, c0, c1)): every cell outside the rectangle has height and bias
+    # at most threshold (float32), so active_window need only look inside; None: not known.
+    # Kept by predict and update (they widen it by what they write) and active_window.
+    live: tuple[float, tuple[int, int, int, int]] | None = None
 
     def __post_init__(self) -> None:
         # Sub-cell position of each cell's mass [cells, in -0.5..0.5] relative to the cell
@@ -160,12 +164,33 @@ def active_window(grid: PossibilityGrid, threshold: float, margin: int
     rows, cols = grid.shape
     if threshold <= 0.0:
         return 0, rows, 0, cols
+    # only the rectangle known to hold every cell above the threshold need be read
+    known = grid.live is not None and grid.live[0] == threshold
+    a0, a1, a2, a3 = grid.live[1] if known else (0, rows, 0, cols)
     # heights compare in float32 (as numpy compares a float32 array with a float)
-    live = _live_extent(grid.height, grid.bias, float(threshold), np.float32(threshold))
-    if live[0] < 0:  # some bias exceeds the threshold, or no height does
+    live = _live_extent(grid.height, grid.bias, float(threshold), np.float32(threshold),
+                        a0, a1, a2, a3)
+    if live[0] == -2:  # some bias exceeds the threshold
+        grid.live = None
         return 0, rows, 0, cols
+    if live[0] < 0:  # no height does
+        grid.live = (threshold, (0, 0, 0, 0))
+        return 0, rows, 0, cols
+    grid.live = (threshold, (live[0], live[1] + 1, live[2], live[3] + 1))
     return (max(0, live[0] - margin), min(rows, live[1] + margin + 1),
             max(0, live[2] - margin), min(cols, live[3] + margin + 1))
+
+
+def widen_live(grid: PossibilityGrid, rect: tuple[int, int, int, int]) -> None:
+    """Note that the cells of ``rect`` (half-open) were written (``grid.live``)."""
+    if grid.live is None or rect[0] >= rect[1] or rect[2] >= rect[3]:
+        return
+    a = grid.live[1]
+    if a[0] >= a[1] or a[2] >= a[3]:
+        grid.live = (grid.live[0], rect)
+        return
+    grid.live = (grid.live[0], (min(a[0], rect[0]), max(a[1], rect[1]), min(a[2], rect[2]),
+                                max(a[3], rect[3])))
 
 
 def _kernel(fn):  # noqa: ANN001, ANN202
@@ -174,21 +199,33 @@ def _kernel(fn):  # noqa: ANN001, ANN202
 
 
 @_kernel
-def _live_extent(h, b, threshold, thr32):  # noqa: ANN001, ANN202
-    """One pass: the first and last row and col (inclusive) holding a height above
-    ``thr32``; (-1, -1, -1, -1) when none does or some bias exceeds ``threshold``."""
-    rows, cols = h.shape
-    r0, r1, c0, c1 = rows, -1, cols, -1
-    for r in range(rows):
-        for q in range(cols):
-            if b[r, q] > threshold:
-                return -1, -1, -1, -1
+def _live_extent(h, b, threshold, thr32, r0, r1, c0, c1):  # noqa: ANN001, ANN202
+    """One pass over rows r0..r1-1, cols c0..c1-1: the first and last row and col
+    (inclusive) holding a height above ``thr32``; (-1, …) when none does, (-2, …) when a
+    bias exceeds ``threshold``."""
+    e0, e1, e2, e3 = r1, -1, c1, -1
+    for r in range(r0, r1):
+        over = False
+        for q in range(c0, c1):
+            over |= b[r, q] > threshold
+        if over:
+            return -2, -2, -2, -2
+        lo = -1
+        for q in range(c0, c1):
             if h[r, q] > thr32:
-                r0, r1 = min(r0, r), r
-                c0, c1 = min(c0, q), max(c1, q)
-    if r1 < 0:
+                lo = q
+                break
+        if lo < 0:
+            continue
+        hi = lo
+        for q in range(c1 - 1, lo, -1):
+            if h[r, q] > thr32:
+                hi = q
+                break
+        e0, e1, e2, e3 = min(e0, r), r, min(e2, lo), max(e3, hi)
+    if e1 < 0:
         return -1, -1, -1, -1
-    return r0, r1, c0, c1
+    return e0, e1, e2, e3
 
 
 # ------------------------------------------------------------------ scalar kernels (numba)

@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from ..config import GridConfig
-from .belief import FULL, PossibilityGrid, insert2, overlaps, trap_mu, trap_union, wrap
+from .belief import FULL, PossibilityGrid, insert2, overlaps, trap_mu, trap_union, widen_live, wrap
 
 
 @njit(cache=True)
@@ -276,8 +276,9 @@ def _widen2(h, c, k, s, h2, c2, k2, s2, add_k, add_s, r0, r1, c0, c1
     its set written with its height), so an empty one is not widened: a cell outside the
     rectangle with a full first set then has an empty second slot (the two would overlap
     and merge) and neither step changes it. Returns the rectangle of the cells whose first
-    set is not full."""
+    set is not full, and that of the cells whose slots the tidying changed."""
     d0, d1, e0, e1 = r1, r0, c1, c0
+    g0, g1, g2, g3 = r1, r0, c1, c0
     for r in range(r0, r1):
         for q in range(c0, c1):
             if k[r, q] < FULL:
@@ -285,10 +286,11 @@ def _widen2(h, c, k, s, h2, c2, k2, s2, add_k, add_s, r0, r1, c0, c1
             if h2[r, q] > 0.0:
                 if k2[r, q] < FULL:
                     k2[r, q], s2[r, q] = _widened(k2[r, q], s2[r, q], add_k, add_s)
-                _tidy_cell(h, c, k, s, h2, c2, k2, s2, r, q)
+                if _tidy_cell(h, c, k, s, h2, c2, k2, s2, r, q):
+                    g0, g1, g2, g3 = min(g0, r), max(g1, r + 1), min(g2, q), max(g3, q + 1)
             if k[r, q] < FULL:
                 d0, d1, e0, e1 = min(d0, r), max(d1, r + 1), min(e0, q), max(e1, q + 1)
-    return d0, d1, e0, e1
+    return (d0, d1, e0, e1), (g0, g1, g2, g3)
 
 
 @njit(cache=True, inline="always")
@@ -303,15 +305,18 @@ def _widened(k, s, add_k, add_s):  # noqa: ANN001, ANN202
 @njit(cache=True, inline="always")
 def _tidy_cell(h, c, k, s, h2, c2, k2, s2, r, q):  # noqa: ANN001, ANN202
     """Keep the two slots of one cell as the belief reads them: slot 2 lower, disjoint from
-    slot 1 (widening may make them overlap: then they merge)."""
+    slot 1 (widening may make them overlap: then they merge). True when the slots changed."""
     if overlaps(c[r, q], k[r, q], s[r, q], c2[r, q], k2[r, q], s2[r, q]):
         a, b, d, e, _ = trap_union(h[r, q], c[r, q], k[r, q], s[r, q], h2[r, q], c2[r, q],
                                    k2[r, q], s2[r, q])
         h[r, q], c[r, q], k[r, q], s[r, q] = a, b, d, e
         h2[r, q] = 0.0
-    elif h2[r, q] > h[r, q]:
+        return True
+    if h2[r, q] > h[r, q]:
         h[r, q], c[r, q], k[r, q], s[r, q], h2[r, q], c2[r, q], k2[r, q], s2[r, q] = (
             h2[r, q], c2[r, q], k2[r, q], s2[r, q], h[r, q], c[r, q], k[r, q], s[r, q])
+        return True
+    return False
 
 
 def predict(grid: PossibilityGrid, delta: np.ndarray, config: GridConfig,
@@ -374,11 +379,14 @@ def predict(grid: PossibilityGrid, delta: np.ndarray, config: GridConfig,
     # the heading widening: every cell whose set is not full (outside the moved block,
     # those of grid.unfull, kept up to date by predict and update)
     wide = block if grid.unfull is None else _union(block, grid.unfull)
+    widen_live(grid, block)  # heights and biases changed in the block only
     if paper:
         rect = _widen(grid.core, grid.support, add_k, add_s, *wide)
     else:
-        rect = _widen2(grid.height, grid.heading, grid.core, grid.support, grid.height2,
-                       grid.heading2, grid.core2, grid.support2, add_k, add_s, *wide)
+        rect, tidied = _widen2(grid.height, grid.heading, grid.core, grid.support,
+                               grid.height2, grid.heading2, grid.core2, grid.support2, add_k,
+                               add_s, *wide)
+        widen_live(grid, tidied)  # and where the two slots merged or swapped
     grid.unfull = rect if grid.unfull is not None or wide == (0, rows, 0, cols) else None
     grid.blur_debt = debt
 

@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit
 
 from ..config import GridConfig
-from .belief import FULL, PossibilityGrid, insert2, trap_intersect, trap_union, wrap
+from .belief import FULL, PossibilityGrid, insert2, trap_intersect, trap_union, widen_live, wrap
 from .observe import SensorModel
 
 
@@ -271,7 +271,8 @@ def update(grid: PossibilityGrid, model: SensorModel, config: GridConfig,
             float(config.conflict_to_bias), float(config.outlier_gate) if gate else 0.0,
             cols, r0, r1, c0, c1, math.radians(config.heading_core_min_deg),
             math.radians(config.heading_support_min_deg))
-        _note_written(grid, model.cells, cols, (r0, r1, c0, c1), applied)
+        _note_written(grid, model.cells, cols, (r0, r1, c0, c1), applied,
+                  _lifted(m, config))
         return float(m), bool(applied)
     m, applied = _update(grid.height.reshape(-1), grid.heading.reshape(-1),
                          grid.core.reshape(-1), grid.support.reshape(-1), grid.bias.reshape(-1),
@@ -281,24 +282,36 @@ def update(grid: PossibilityGrid, model: SensorModel, config: GridConfig,
                          float(config.outlier_gate) if gate else 0.0, cols, r0, r1, c0, c1,
                          math.radians(config.heading_core_min_deg),
                          math.radians(config.heading_support_min_deg))
-    _note_written(grid, model.cells, cols, (r0, r1, c0, c1), applied)
+    _note_written(grid, model.cells, cols, (r0, r1, c0, c1), applied,
+                  _lifted(m, config))
     return float(m), bool(applied)
 
 
 def _note_written(grid: PossibilityGrid, cells: np.ndarray, cols: int,
-                  window: tuple[int, int, int, int], applied: bool) -> None:
+                  window: tuple[int, int, int, int], applied: bool, lifted: bool) -> None:
     """Widen ``grid.unfull`` (the rectangle outside which every heading set is full, kept
-    for predict) by the cells the update wrote: the window and the observed cells."""
-    if not applied or grid.unfull is None:
+    for predict) and ``grid.live`` (for active_window) by the cells the update wrote: the
+    window and the observed cells, and every cell's bias when the conflict raised it."""
+    if not applied:
         return
     from .predict import _union
 
-    rect = _union(grid.unfull, window)
+    rect = window
     if len(cells):
         rr = cells // cols
         rect = _union(rect, (int(rr.min()), int(rr.max()) + 1, int((cells % cols).min()),
                              int((cells % cols).max()) + 1))
-    grid.unfull = rect
+    if grid.unfull is not None:
+        grid.unfull = _union(grid.unfull, rect)
+    if lifted:  # the conflict raised the bias of every cell
+        grid.live = None
+    widen_live(grid, rect)
+
+
+def _lifted(m: float, config: GridConfig) -> bool:
+    """Whether the update that peaked at ``m`` raised every cell's bias (as ``_update``)."""
+    m = 1.0 if m <= 0.0 else m
+    return config.conflict_to_bias * (1.0 - m) > config.bias_floor
 
 
 def moved_enough(delta: np.ndarray, config: GridConfig) -> bool:
