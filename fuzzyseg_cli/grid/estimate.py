@@ -217,19 +217,28 @@ def _blob(h, level, r0, c0):  # noqa: ANN001, ANN202
     return rr, cc
 
 
-@njit(cache=True)
-def _max_outside(h, r0, r1, c0, c1):  # noqa: ANN001, ANN202
+def _max_outside(h: np.ndarray, r0: int, r1: int, c0: int, c1: int) -> float:
     """The highest h outside rows r0..r1-1 × cols c0..c1-1 (0 when there is none)."""
-    rows, cols = h.shape
-    m = np.float32(0.0)
-    for r in range(rows):
-        inside = r0 <= r < r1
-        for q in range(cols):
-            if inside and c0 <= q < c1:
-                continue
-            if h[r, q] > m:
-                m = h[r, q]
-    return m
+    parts = (h[:r0], h[r1:], h[r0:r1, :c0], h[r0:r1, c1:])
+    return max([0.0] + [float(p.max()) for p in parts if p.size])
+
+
+def _scan_live(grid: PossibilityGrid, thr: float) -> tuple:
+    """``_scan`` of the grid (its bias maximum aside), reading only the rectangle
+    ``grid.live`` when it holds every cell that matters: outside it every height and bias
+    is at most its threshold, below ``thr`` and below the highest height inside."""
+    h = grid.height
+    if grid.live is not None:
+        t_live, (a0, a1, a2, a3) = grid.live
+        t32, box32 = np.float32(t_live), np.float32(thr)
+        if a0 < a1 and a2 < a3 and box32 > t32 and float(box32) > t_live:
+            sub = _scan(h[a0:a1, a2:a3], grid.bias[a0:a1, a2:a3], grid.height2[a0:a1, a2:a3],
+                        box32)
+            if sub[0] > t32 and sub[4] < sub[5]:  # the maximum and the box are inside
+                off = (a0, a0, a2, a2, a0, a0, a2, a2)  # rows b0, b1, cols b2, b3, t0 …
+                return (sub[0], sub[1] + a0, sub[2] + a2, sub[3],
+                        *(int(v) + o for v, o in zip(sub[4:], off, strict=True)))
+    return _scan(h, grid.bias, grid.height2, np.float32(thr))
 
 
 def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None = None
@@ -242,10 +251,10 @@ def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None
     cs = grid.cell_size
     xs, ys = grid.cell_centres()
     thr = config.box_threshold
-    # one pass: the highest height (and its first cell), the highest bias, the extents of
-    # the box's cells and of the cells whose heights reach the box's threshold
-    scan = _scan(h, grid.bias, grid.height2, np.float32(thr))
-    hmax, bmax = float(scan[0]), float(scan[3])
+    # one pass: the highest height (and its first cell), the extents of the box's cells
+    # and of the cells whose heights reach the box's threshold
+    scan = _scan_live(grid, thr)
+    hmax, bmax = float(scan[0]), float(grid.bias.max())
     r_max, c_max = int(scan[1]), int(scan[2])
     level = config.peak_threshold * max(hmax, 1e-12)  # a second hypothesis this high counts
     # the region of highest possibility: the connected blob of top cells (h ≥ level) holding
@@ -258,8 +267,8 @@ def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None
     # a rival: the highest cell farther than rival_distance from the blob
     reach = int(math.ceil(config.rival_distance / cs))
     rows, cols = h.shape
-    rival = float(_max_outside(h, max(0, rr.min() - reach), min(rows, rr.max() + reach + 1),
-                               max(0, cc.min() - reach), min(cols, cc.max() + reach + 1)))
+    rival = _max_outside(h, max(0, rr.min() - reach), min(rows, rr.max() + reach + 1),
+                         max(0, cc.min() - reach), min(cols, cc.max() + reach + 1))
     area = len(rr) * cs * cs
     reliability = max(0.0, hmax - max(bmax, rival)) * min(1.0, config.peak_area_ref
                                                            / max(area, 1e-12))
@@ -276,10 +285,9 @@ def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None
         box_t = (-math.pi, math.pi)
     else:  # every height reaching thr lies in rows t0..t1-1, cols t2..t3-1
         t0, t1, t2, t3 = (int(v) for v in scan[8:12])
-        hw, h2w = h[t0:t1, t2:t3], grid.height2[t0:t1, t2:t3]
-        hr, hc = np.nonzero(hw >= thr)
-        hr2, hc2 = np.nonzero(h2w >= thr)
-        hr, hc, hr2, hc2 = hr + t0, hc + t2, hr2 + t0, hc2 + t2
+        hr, hc = np.nonzero(h[t0:t1, t2:t3] >= thr)
+        hr, hc = hr + t0, hc + t2
+        hr2, hc2 = np.nonzero(grid.height2 >= thr)
         hh = np.concatenate([h[hr, hc], grid.height2[hr2, hc2]]).astype(float)
         k = np.concatenate([grid.core[hr, hc], grid.core2[hr2, hc2]]).astype(float)
         s = np.concatenate([grid.support[hr, hc], grid.support2[hr2, hc2]]).astype(float)

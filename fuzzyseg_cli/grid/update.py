@@ -296,13 +296,14 @@ def _note_written(grid: PossibilityGrid, cells: np.ndarray, cols: int,
         return
     from .predict import _union
 
-    rect = window
+    rect = (0, 0, 0, 0)  # the observed cells: the only ones whose heading sets change
     if len(cells):
         rr = cells // cols
-        rect = _union(rect, (int(rr.min()), int(rr.max()) + 1, int((cells % cols).min()),
-                             int((cells % cols).max()) + 1))
+        rect = (int(rr.min()), int(rr.max()) + 1, int((cells % cols).min()),
+                int((cells % cols).max()) + 1)
     if grid.unfull is not None:
         grid.unfull = _union(grid.unfull, rect)
+    rect = _union(window, rect)
     if lifted:  # the conflict raised the bias of every cell
         grid.live = None
     widen_live(grid, rect)
