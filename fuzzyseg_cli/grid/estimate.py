@@ -88,11 +88,11 @@ def heading_interval(centres: np.ndarray, half_widths: np.ndarray) -> tuple[floa
     free = ~covered
     start0 = int(np.argmax(~free))  # a covered bin: rotate so the sequence starts covered
     rolled = np.roll(free, -start0)
-    best_len, best_end, run = 0, 0, 0
-    for i, f in enumerate(rolled):
-        run = run + 1 if f else 0
-        if run > best_len:
-            best_len, best_end = run, i
+    # runs of free bins: [start, end); the first longest one (rolled[0] is covered)
+    edges = np.flatnonzero(np.diff(np.concatenate([[False], rolled, [False]]).astype(np.int8)))
+    starts, ends = edges[0::2], edges[1::2]
+    j = int(np.argmax(ends - starts))
+    best_len, best_end = int(ends[j] - starts[j]), int(ends[j]) - 1
     gap_hi = (best_end + start0) % _BINS  # last free bin of the gap
     first_cov = (gap_hi + 1) % _BINS
     lo_a = -math.pi + first_cov * step
