@@ -378,7 +378,7 @@ def predict(grid: PossibilityGrid, delta: np.ndarray, config: GridConfig,
         _dilate(arrays, radius, (r0, r1, c0, c1))
     # the heading widening: every cell whose set is not full (outside the moved block,
     # those of grid.unfull, kept up to date by predict and update)
-    wide = block if grid.unfull is None else _union(block, grid.unfull)
+    wide = (0, rows, 0, cols) if grid.unfull is None else _union(block, grid.unfull)
     widen_live(grid, block)  # heights and biases changed in the block only
     if paper:
         rect = _widen(grid.core, grid.support, add_k, add_s, *wide)
@@ -387,7 +387,7 @@ def predict(grid: PossibilityGrid, delta: np.ndarray, config: GridConfig,
                                grid.height2, grid.heading2, grid.core2, grid.support2, add_k,
                                add_s, *wide)
         widen_live(grid, tidied)  # and where the two slots merged or swapped
-    grid.unfull = rect if grid.unfull is not None or wide == (0, rows, 0, cols) else None
+    grid.unfull = rect
     grid.blur_debt = debt
 
 
