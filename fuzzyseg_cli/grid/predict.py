@@ -48,6 +48,7 @@ def _shift(h, c, k, s, b, ox, oy, rows, cols, cs, dx, dy, dth, h_floor,
     nox[a0:a1, e0:e1] = 0.0
     noy[a0:a1, e0:e1] = 0.0
     dist = math.hypot(dx, dy)
+    outside = False  # a target outside the block: nothing is written
     for r in range(r0, r1):
         for q in range(c0, c1):
             hq = h[r, q]
@@ -74,7 +75,8 @@ def _shift(h, c, k, s, b, ox, oy, rows, cols, cs, dx, dy, dth, h_floor,
                 if tr < 0 or tr >= rows or tc < 0 or tc >= cols:
                     continue
                 if tr < w0 or tr >= w1 or tc < v0 or tc >= v1:
-                    return False
+                    outside = True
+                    continue
                 tr -= w0
                 tc -= v0
                 if oh[tr, tc] <= h_floor or (val > oh[tr, tc] and n == 1):
@@ -93,6 +95,8 @@ def _shift(h, c, k, s, b, ox, oy, rows, cols, cs, dx, dy, dth, h_floor,
                         nox[tr, tc], noy[tr, tc] = fx - (tc + v0), fy - (tr + w0)
                     if a5 > ob[tr, tc]:
                         ob[tr, tc] = a5
+    if outside:
+        return False
     h[w0:w1, v0:v1], c[w0:w1, v0:v1], k[w0:w1, v0:v1], s[w0:w1, v0:v1] = oh, oc, ok, os_
     b[w0:w1, v0:v1], ox[w0:w1, v0:v1], oy[w0:w1, v0:v1] = ob, nox, noy
     return True
@@ -119,6 +123,7 @@ def _shift2(h, c, k, s, h2, c2, k2, s2, b, ox, oy, rows, cols, cs, dx, dy, dth, 
     nox[a0:a1, e0:e1] = 0.0
     noy[a0:a1, e0:e1] = 0.0
     dist = math.hypot(dx, dy)
+    outside = False  # a target outside the block: nothing is written
     for r in range(r0, r1):
         for q in range(c0, c1):
             for slot in range(2):
@@ -146,7 +151,8 @@ def _shift2(h, c, k, s, h2, c2, k2, s2, b, ox, oy, rows, cols, cs, dx, dy, dth, 
                     if tr < 0 or tr >= rows or tc < 0 or tc >= cols:
                         continue
                     if tr < w0 or tr >= w1 or tc < v0 or tc >= v1:
-                        return False
+                        outside = True
+                        continue
                     ex, ey = fx - tc, fy - tr
                     tr -= w0
                     tc -= v0
@@ -172,6 +178,8 @@ def _shift2(h, c, k, s, h2, c2, k2, s2, b, ox, oy, rows, cols, cs, dx, dy, dth, 
                     oh2[tr, tc], oc2[tr, tc], ok2[tr, tc], os2[tr, tc] = a[4], a[5], a[6], a[7]
                     if a[8] > ob[tr, tc]:
                         ob[tr, tc] = a[8]
+    if outside:
+        return False
     h[w0:w1, v0:v1], c[w0:w1, v0:v1], k[w0:w1, v0:v1], s[w0:w1, v0:v1] = oh, oc, ok, os_
     h2[w0:w1, v0:v1], c2[w0:w1, v0:v1], k2[w0:w1, v0:v1] = oh2, oc2, ok2
     s2[w0:w1, v0:v1], b[w0:w1, v0:v1] = os2, ob
@@ -249,7 +257,14 @@ def _dilate(arrays: tuple[np.ndarray, ...], radius: int,
     r0, r1, c0, c1 = window
     rows_pass = _dilate_rows if len(arrays) == 6 else _dilate_rows2
     rows_pass(*arrays, radius, r0, r1, c0, c1)
-    rows_pass(*(a.T for a in arrays), radius, c0, c1, r0, r1)
+    # the columns: the rows pass on contiguous transposed copies of the rows within reach
+    # (clipped at the grid's edges as the grid clips them), written back in place
+    rows = arrays[0].shape[0]
+    e0, e1 = max(0, r0 - radius), min(rows, r1 + radius)
+    parts = tuple(np.ascontiguousarray(a[e0:e1, c0:c1].T) for a in arrays)
+    rows_pass(*parts, radius, 0, c1 - c0, r0 - e0, r1 - e0)
+    for a, p in zip(arrays, parts, strict=True):
+        a[r0:r1, c0:c1] = p[:, r0 - e0:r1 - e0].T
 
 
 @njit(cache=True)
@@ -259,12 +274,13 @@ def _widen(k, s, add_k, add_s, r0, r1, c0, c1):  # noqa: ANN001, ANN202
     cells whose set is still not full: what the next call must cover."""
     d0, d1, e0, e1 = r1, r0, c1, c0
     for r in range(r0, r1):
+        kr, sr = k[r], s[r]
         for q in range(c0, c1):
-            if k[r, q] >= FULL:
-                continue
-            k[r, q], s[r, q] = _widened(k[r, q], s[r, q], add_k, add_s)
-            if k[r, q] < FULL:
-                d0, d1, e0, e1 = min(d0, r), max(d1, r + 1), min(e0, q), max(e1, q + 1)
+            if kr[q] < FULL:
+                kr[q], sr[q] = _widened(kr[q], sr[q], add_k, add_s)
+        lo, hi = _unfull_span(kr, c0, c1)
+        if lo < hi:
+            d0, d1, e0, e1 = min(d0, r), r + 1, min(e0, lo), max(e1, hi)
     return d0, d1, e0, e1
 
 
@@ -280,17 +296,37 @@ def _widen2(h, c, k, s, h2, c2, k2, s2, add_k, add_s, r0, r1, c0, c1
     d0, d1, e0, e1 = r1, r0, c1, c0
     g0, g1, g2, g3 = r1, r0, c1, c0
     for r in range(r0, r1):
+        kr, sr, h2r, k2r, s2r = k[r], s[r], h2[r], k2[r], s2[r]
         for q in range(c0, c1):
-            if k[r, q] < FULL:
-                k[r, q], s[r, q] = _widened(k[r, q], s[r, q], add_k, add_s)
-            if h2[r, q] > 0.0:
-                if k2[r, q] < FULL:
-                    k2[r, q], s2[r, q] = _widened(k2[r, q], s2[r, q], add_k, add_s)
+            if kr[q] < FULL:
+                kr[q], sr[q] = _widened(kr[q], sr[q], add_k, add_s)
+        for q in range(c0, c1):
+            if h2r[q] > 0.0:
+                if k2r[q] < FULL:
+                    k2r[q], s2r[q] = _widened(k2r[q], s2r[q], add_k, add_s)
                 if _tidy_cell(h, c, k, s, h2, c2, k2, s2, r, q):
                     g0, g1, g2, g3 = min(g0, r), max(g1, r + 1), min(g2, q), max(g3, q + 1)
-            if k[r, q] < FULL:
-                d0, d1, e0, e1 = min(d0, r), max(d1, r + 1), min(e0, q), max(e1, q + 1)
+        lo, hi = _unfull_span(kr, c0, c1)
+        if lo < hi:
+            d0, d1, e0, e1 = min(d0, r), r + 1, min(e0, lo), max(e1, hi)
     return (d0, d1, e0, e1), (g0, g1, g2, g3)
+
+
+@njit(cache=True, inline="always")
+def _unfull_span(kr, c0, c1):  # noqa: ANN001, ANN202
+    """First and one past the last col of c0..c1-1 whose set is not full (lo ≥ hi: none)."""
+    lo, hi = c1, c0
+    for q in range(c0, c1):
+        if kr[q] < FULL:
+            lo = q
+            break
+    for q in range(c1 - 1, lo, -1):
+        if kr[q] < FULL:
+            hi = q + 1
+            break
+    if lo < c1 and hi <= lo:
+        hi = lo + 1
+    return lo, hi
 
 
 @njit(cache=True, inline="always")
