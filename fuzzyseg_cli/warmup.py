@@ -34,7 +34,10 @@ def main(argv: list[str] | None = None) -> int:
                  ["map", log, "--out", str(Path(tmp) / "warm.map.json")],
                  ["localize", log, "--out", str(Path(tmp) / "warm.localized.mcap")],
                  ["localize", log, "--sensors", "laser", "--out",
-                  str(Path(tmp) / "warm.laser.localized.mcap")]]
+                  str(Path(tmp) / "warm.laser.localized.mcap")],
+                 # the one-hypothesis belief has kernels of its own (grid/predict.py, update.py)
+                 ["localize", log, "--sensors", "laser", "--set", "grid.belief=paper", "--out",
+                  str(Path(tmp) / "warm.paper.localized.mcap")]]
         for args in steps:
             rc = cli_main([*args, "--quiet"])
             if rc != 0:
