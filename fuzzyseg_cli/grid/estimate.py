@@ -188,33 +188,58 @@ def _scan(h, b, h2, thr):  # noqa: ANN001, ANN202
             ex[6], max(ex[7] + 1, ex[6]))
 
 
+_BLOB_FILL_MAX = 20_000  # cells: a larger blob (the global phase) is labelled by scipy
+
+
 @njit(cache=True)
-def _blob(h, level, r0, c0):  # noqa: ANN001, ANN202
+def _blob_fill(h, level, r0, c0, limit):  # noqa: ANN001, ANN202
     """Rows and cols (row-major order) of the cells with ``h ≥ level`` connected to
     (r0, c0) when each is grown by one cell (a 3 × 3 square) and the squares are joined
     8-connected: two such cells belong together when at most 3 cells apart in row and in
-    col. A flood fill from (r0, c0); only the cells it reaches are visited."""
+    col. A flood fill from (r0, c0); only the cells it reaches are visited. Returns
+    ``(rr, cc, True)``, or ``(…, False)`` once more than ``limit`` cells are reached."""
     rows, cols = h.shape
-    seen = {(r0, c0): True}  # noqa: RUF025
-    stack = [(r0, c0)]
+    seen = np.zeros((rows, cols), np.bool_)
+    stack = np.empty(limit + 1, np.int64)
+    seen[r0, c0] = True
+    stack[0] = r0 * cols + c0
+    n, count = 1, 1
     lo_r, hi_r, lo_c, hi_c = r0, r0, c0, c0
-    while stack:
-        r, q = stack.pop()
+    while n > 0:
+        n -= 1
+        r, q = stack[n] // cols, stack[n] % cols
         lo_r, hi_r, lo_c, hi_c = min(lo_r, r), max(hi_r, r), min(lo_c, q), max(hi_c, q)
         for t in range(max(0, r - 3), min(rows, r + 4)):
             for u in range(max(0, q - 3), min(cols, q + 4)):
-                if h[t, u] >= level and (t, u) not in seen:
-                    seen[(t, u)] = True
-                    stack.append((t, u))
-    n = len(seen)
-    rr, cc = np.empty(n, np.int64), np.empty(n, np.int64)
+                if h[t, u] >= level and not seen[t, u]:
+                    if count >= limit:
+                        return np.empty(0, np.int64), np.empty(0, np.int64), False
+                    seen[t, u] = True
+                    stack[n] = t * cols + u
+                    n += 1
+                    count += 1
+    rr, cc = np.empty(count, np.int64), np.empty(count, np.int64)
     i = 0
     for r in range(lo_r, hi_r + 1):
         for q in range(lo_c, hi_c + 1):
-            if (r, q) in seen:
+            if seen[r, q]:
                 rr[i], cc[i] = r, q
                 i += 1
-    return rr, cc
+    return rr, cc, True
+
+
+def _blob(h: np.ndarray, level: float, r0: int, c0: int) -> tuple[np.ndarray, np.ndarray]:
+    """The blob of :func:`_blob_fill` (h ≥ ``level``, connected to the maximum at (r0, c0));
+    a large one by dilating and labelling the whole grid (scipy), which gives the same."""
+    rr, cc, ok = _blob_fill(h, np.float32(level), r0, c0, _BLOB_FILL_MAX)
+    if ok:
+        return rr, cc
+    from scipy import ndimage
+
+    top = h >= level
+    labels, _ = ndimage.label(ndimage.binary_dilation(top, np.ones((3, 3), bool)),
+                              structure=np.ones((3, 3), bool))
+    return np.nonzero(top & (labels == labels[r0, c0]))
 
 
 def _max_outside(h: np.ndarray, r0: int, r1: int, c0: int, c1: int) -> float:
@@ -261,7 +286,7 @@ def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None
     # the maximum (cells up to one cell apart belong to one blob: a plateau one cell wide
     # along a corridor dips below the threshold here and there without being two
     # hypotheses), in row-major order
-    rr, cc = _blob(h, np.float32(level), r_max, c_max)
+    rr, cc = _blob(h, level, r_max, c_max)
     px, py = _mass_positions(grid, rr, cc)
     x, y, theta = _centre(grid, rr, cc, px, py, float(grid.heading[r_max, c_max]), level)
     # a rival: the highest cell farther than rival_distance from the blob

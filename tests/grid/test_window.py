@@ -139,6 +139,16 @@ def test_window_stages_equal_whole_grid(belief: str, lifted: bool) -> None:
         _cycles(seed, belief, lifted)
 
 
+def test_large_blob_labelled_whole_grid_equal(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A blob past the flood fill's limit is labelled over the whole grid: same estimates."""
+    import importlib
+
+    monkeypatch.setattr(importlib.import_module("fuzzyseg_cli.grid.estimate"),
+                        "_BLOB_FILL_MAX", 3)
+    for seed in range(4):
+        _cycles(seed, "hypotheses", False, steps=3)
+
+
 @settings(max_examples=30, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), belief=st.sampled_from(["hypotheses", "paper"]),
        lifted=st.booleans())
