@@ -18,12 +18,13 @@ from .belief import PossibilityGrid
 from .observe import BandIndex, build_band_index
 
 KIND = "band-index"
+FORMAT = 2  # the layout of BandIndex: 2 = entries grouped by block, then segment
 
 
 def band_key(grid: PossibilityGrid, line_map: LineMap, config: GridConfig, kind: str,
              max_range: float) -> str:
     """The cache key of one band index (SHA-256 hex)."""
-    return cache.content_key(KIND, kind, float(max_range), tuple(grid.shape),
+    return cache.content_key(KIND, FORMAT, kind, float(max_range), tuple(grid.shape),
                              tuple(float(v) for v in grid.origin), float(grid.cell_size),
                              line_map.to_json(), dataclasses.asdict(config))
 

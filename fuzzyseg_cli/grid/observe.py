@@ -20,8 +20,13 @@ sparse: only cells inside some segment's distance band.
 
 **Band index.** For every map segment, the cells that see it, sorted by distance to its
 line: an observation at range ρ only touches the contiguous run of entries with distance
-in ρ + support(tρ'). Built once per map and sensor kind (materials: the laser sees and is
-blocked by ``wall``, is blocked by ``dark`` and passes ``glass``; sonar sees everything).
+in ρ + support(tρ'). The entries are kept per block of ``BLOCK`` × ``BLOCK`` cells and, in a
+block, per segment (ascending) and by distance, so that a query reads only the blocks of
+the active window and, in each, the distance run of each segment seen there: the cost
+follows the window, not the grid or the map. Per cell the segments still come in ascending
+order, so the union is the one a scan of every segment gives. Built once per map and sensor
+kind (materials: the laser sees and is blocked by ``wall``, is blocked by ``dark`` and
+passes ``glass``; sonar sees everything).
 """
 
 from __future__ import annotations
@@ -43,16 +48,26 @@ LASER_TARGETS = ("wall",)
 LASER_OCCLUDERS = ("wall", "dark")
 
 
+BLOCK = 8  # cells, side of the band index's square blocks (measured: 8 beats 4 and 16)
+
+
 @dataclass
 class BandIndex:
-    """Per map segment ``j``: entries ``off[j]:off[j+1]`` sorted by ``dist`` (unsigned, m).
+    """Band entries grouped by block of ``BLOCK`` × ``BLOCK`` cells, then by map segment.
 
+    ``blocks`` (3,) int: block side [cells], block rows, block columns. Block ``b``
+    (row-major) holds the pairs ``block_beg[b]:block_beg[b+1]``; pair ``p`` is map segment
+    ``pair_seg[p]`` (ascending within a block) with the entries ``pair_beg[p]:pair_beg[p+1]``,
+    sorted by ``dist`` (unsigned distance of the cell centre to the segment's line, m).
     ``cell`` int32 flat cell index (row·cols + col); ``side`` int8 +1 if the cell lies on the
     side the normal φ_j points to (then ψ_j = φ_j + π), −1 otherwise (ψ_j = φ_j).
     Segment arrays: ``phi`` (S,), ``start``, ``unit`` (S, 2), ``length`` (S,).
     """
 
-    off: np.ndarray
+    blocks: np.ndarray
+    block_beg: np.ndarray
+    pair_seg: np.ndarray
+    pair_beg: np.ndarray
     cell: np.ndarray
     dist: np.ndarray
     side: np.ndarray
@@ -60,14 +75,35 @@ class BandIndex:
     start: np.ndarray
     unit: np.ndarray
     length: np.ndarray
-    bbox: np.ndarray  # (S, 4) int: rows r0..r1-1 and cols c0..c1-1 holding the band's cells
     rho_extra: np.ndarray  # (S, 4) map t_rho (zeros for a plain map)
     theta_extra: np.ndarray  # (S, 2) map heading core/support half-widths [rad]
 
     def arrays(self) -> tuple:
         """Every array, in the order the sensor-model kernel unpacks them."""
-        return (self.off, self.cell, self.dist, self.side, self.phi, self.start, self.unit,
-                self.length, self.bbox, self.rho_extra, self.theta_extra)
+        return (self.blocks, self.block_beg, self.pair_seg, self.pair_beg, self.cell,
+                self.dist, self.side, self.phi, self.start, self.unit, self.length,
+                self.rho_extra, self.theta_extra)
+
+
+def group_by_block(segs: np.ndarray, cells: np.ndarray, dist: np.ndarray, rows: int,
+                   cols: int, n_seg: int, block: int = BLOCK
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The block layout of (segment, cell, distance) entries: ``(order, blocks,
+    block_beg, pair_seg, pair_beg)``, ``order`` the permutation that sorts the entries by
+    block, segment and distance (stable: equal distances keep their order)."""
+    b_rows, b_cols = -(-rows // block), -(-cols // block)
+    blk = (cells // cols // block).astype(np.int64) * b_cols + (cells % cols) // block
+    order = np.lexsort((dist, segs, blk))
+    key = blk[order] * max(n_seg, 1) + segs[order]
+    first = np.ones(len(key), bool)
+    first[1:] = key[1:] != key[:-1]
+    starts = np.nonzero(first)[0]
+    pair_beg = np.append(starts, len(key)).astype(np.int64)
+    pair_seg = segs[order][starts].astype(np.int32)
+    block_beg = np.searchsorted(blk[order][starts], np.arange(b_rows * b_cols + 1)
+                                ).astype(np.int64)
+    return (order, np.array([block, b_rows, b_cols], np.int64), block_beg, pair_seg,
+            pair_beg)
 
 
 @dataclass
@@ -246,8 +282,9 @@ def _dilate_visibility(cells: np.ndarray, segs: np.ndarray, rows: int, cols: int
 
 
 def build_band_index(grid: PossibilityGrid, line_map: LineMap, config: GridConfig,
-                     kind: str, max_range: float) -> BandIndex:
-    """The band index of ``line_map`` for ``kind`` ``"laser"`` or ``"sonar"`` (frame ``map``)."""
+                     kind: str, max_range: float, block: int = BLOCK) -> BandIndex:
+    """The band index of ``line_map`` for ``kind`` ``"laser"`` or ``"sonar"`` (frame ``map``),
+    in blocks of ``block`` cells (one block as large as the grid: a scan of every segment)."""
     mats = line_map.materials
     if kind == "laser":
         target = np.isin(mats, LASER_TARGETS)
@@ -273,9 +310,9 @@ def build_band_index(grid: PossibilityGrid, line_map: LineMap, config: GridConfi
     cy = ys[cells // cols]
     signed = cx * np.cos(phi[segs]) + cy * np.sin(phi[segs]) - p[segs]
     dist = np.abs(signed)
-    order = np.lexsort((dist, segs))
-    segs, cells, dist, signed = segs[order], cells[order], dist[order], signed[order]
-    off = np.searchsorted(segs, np.arange(len(mats) + 1)).astype(np.int64)
+    order, blocks, block_beg, pair_seg, pair_beg = group_by_block(
+        segs, cells, dist, rows, cols, len(mats), block)
+    cells, dist, signed = cells[order], dist[order], signed[order]
     start, unit, length = collinear_extents(line_map, p, phi, config.collinear_gap,
                                             config.collinear_offset,
                                             math.radians(config.collinear_angle_deg))
@@ -285,104 +322,124 @@ def build_band_index(grid: PossibilityGrid, line_map: LineMap, config: GridConfi
     else:
         rho_extra = np.zeros((len(mats), 4))
         theta_extra = np.zeros((len(mats), 2))
-    bbox = np.zeros((len(mats), 4), np.int64)
-    rr, cc = cells // cols, cells % cols
-    for j in range(len(mats)):
-        if off[j + 1] > off[j]:
-            sl = slice(off[j], off[j + 1])
-            bbox[j] = rr[sl].min(), rr[sl].max() + 1, cc[sl].min(), cc[sl].max() + 1
-    return BandIndex(off, cells.astype(np.int32), dist.astype(np.float32),
-                     np.where(signed > 0, 1, -1).astype(np.int8), phi,
-                     start, unit, length, bbox, rho_extra,
-                     theta_extra)
+    return BandIndex(blocks, block_beg, pair_seg, pair_beg, cells.astype(np.int32),
+                     dist.astype(np.float32), np.where(signed > 0, 1, -1).astype(np.int8),
+                     phi, start, unit, length, rho_extra, theta_extra)
 
 
 @njit(cache=True)
 def _sensor_model(band, geom, obs, window, mass, scratch, two):  # noqa: ANN001, ANN202
-    """Fill the scratch arrays with the union over map segments; returns the touched count.
+    """The union over map segments in ``window``, as compact arrays of the touched cells:
+    ``(cells, height, heading, core, support, low, height2, heading2, core2, support2)``;
+    the scratch arrays are left zero again.
 
     Tuples, unpacked here: ``band`` (the :class:`BandIndex` arrays, :meth:`BandIndex.arrays`),
     ``geom`` (x0, y0 [m], cell size [m], cols), ``obs`` (the observed line ρ [m], θ [rad],
     tρ (4,), heading core and support [rad], end points (2, 2), extent margin [m]),
     ``window`` (r0, r1, c0, c1), ``mass`` (sub-cell offsets x, y (cells,), spread),
-    ``scratch`` (heights, centres, cores, supports, lows, touched cells, and the second
-    hypothesis' heights, centres, cores, supports); ``two``: keep a second hypothesis.
+    ``scratch`` ((9, cells) float32: heights, centres, cores, supports, lows and the second
+    hypothesis' heights, centres, cores, supports; touched cells); ``two``: keep a second
+    hypothesis. Only the blocks the window overlaps are read; a cell lies in one block, where its
+    segments come in ascending order, as in a scan of every segment.
     """
-    off, cell, dist, side, phi, start, unit, length, bbox, rho_extra, theta_extra = band
+    (blocks, block_beg, pair_seg, pair_beg, cell, dist, side, phi, start, unit, length,
+     rho_extra, theta_extra) = band
     x0, y0, cs, cols = geom
     rho_o, theta_o, tr, k_th, s_th, ends_b, margin = obs
     r0, r1, c0, c1 = window
     off_x, off_y, spread = mass
-    s_h, s_c, s_k, s_s, s_low, touched, s_h2, s_c2, s_k2, s_s2 = scratch
+    sc, touched = scratch
+    s_h, s_c, s_k, s_s, s_low = sc[0], sc[1], sc[2], sc[3], sc[4]
+    s_h2, s_c2, s_k2, s_s2 = sc[5], sc[6], sc[7], sc[8]
     n = 0
     half = 0.5 * cs
-    for j in range(len(off) - 1):
-        lo_i, hi_i = off[j], off[j + 1]
-        if hi_i <= lo_i:
-            continue
-        if bbox[j, 0] >= r1 or bbox[j, 1] <= r0 or bbox[j, 2] >= c1 or bbox[j, 3] <= c0:
-            continue  # no cell of this band lies in the window
-        reach = half * (abs(math.cos(phi[j])) + abs(math.sin(phi[j])))  # centre to corner
-        grow = spread * reach  # the robot may be anywhere near its cell's mass
-        ta = tr[0] + rho_extra[j, 0] - grow
-        td = tr[3] + rho_extra[j, 3] + grow
-        tb = tr[1] + rho_extra[j, 1] - grow
-        tc = tr[2] + rho_extra[j, 2] + grow
-        band = dist[lo_i:hi_i]  # distances of cell centres: search a cell's reach wider
-        i0 = lo_i + np.searchsorted(band, rho_o + ta - reach)
-        i1 = lo_i + np.searchsorted(band, rho_o + td + reach, side="right")
-        kj = k_th + theta_extra[j, 0]
-        sj = s_th + theta_extra[j, 1]
-        for i in range(i0, i1):
-            q = cell[i]
-            qr = q // cols
-            qc = q - qr * cols
-            if qr < r0 or qr >= r1 or qc < c0 or qc >= c1:
-                continue
-            # distance from the cell's mass (its sub-cell position), not its centre
-            mx, my = off_x[q] * cs, off_y[q] * cs
-            d_mass = abs(side[i] * dist[i] + mx * math.cos(phi[j]) + my * math.sin(phi[j]))
-            e = d_mass - rho_o
-            if e < tb:
-                mu = (e - ta) / max(tb - ta, 1e-12)
-            elif e > tc:
-                mu = (td - e) / max(td - tc, 1e-12)
-            else:
-                mu = 1.0
-            if mu <= 0.0:
-                continue
-            psi = phi[j] + math.pi if side[i] > 0 else phi[j]
-            th = wrap(psi - theta_o)
-            x = x0 + (q % cols + 0.5) * cs + mx
-            y = y0 + (q // cols + 0.5) * cs + my
-            ct, st = math.cos(th), math.sin(th)
-            ok = True
-            for m in range(2):
-                px = x + ct * ends_b[m, 0] - st * ends_b[m, 1] - start[j, 0]
-                py = y + st * ends_b[m, 0] + ct * ends_b[m, 1] - start[j, 1]
-                t = px * unit[j, 0] + py * unit[j, 1]
-                if t < -margin or t > length[j] + margin:
-                    ok = False
-                    break
-            if not ok:
-                continue
-            if s_h[q] <= 0.0:
-                touched[n] = q
-                n += 1
-                s_h[q], s_c[q], s_k[q], s_s[q] = mu, th, kj, sj
-            elif two:
-                a = insert2(s_h[q], s_c[q], s_k[q], s_s[q], s_h2[q], s_c2[q], s_k2[q], s_s2[q],
-                            mu, th, kj, sj, 0.0)
-                s_h[q], s_c[q], s_k[q], s_s[q] = a[0], a[1], a[2], a[3]
-                s_h2[q], s_c2[q], s_k2[q], s_s2[q] = a[4], a[5], a[6], a[7]
-                if a[8] > s_low[q]:
-                    s_low[q] = a[8]
-            else:
-                h, c, k, s, dropped = trap_union(s_h[q], s_c[q], s_k[q], s_s[q], mu, th, kj, sj)
-                s_h[q], s_c[q], s_k[q], s_s[q] = h, c, k, s
-                if dropped > s_low[q]:
-                    s_low[q] = dropped
-    return n
+    bs, b_rows, b_cols = blocks[0], blocks[1], blocks[2]
+    br1 = min((r1 - 1) // bs + 1, b_rows) if r1 > r0 else 0
+    bc1 = min((c1 - 1) // bs + 1, b_cols) if c1 > c0 else 0
+    for br in range(max(r0, 0) // bs, br1):
+        for bc in range(max(c0, 0) // bs, bc1):
+            b = br * b_cols + bc
+            for p in range(block_beg[b], block_beg[b + 1]):
+                j = pair_seg[p]
+                lo_i, hi_i = pair_beg[p], pair_beg[p + 1]
+                reach = half * (abs(math.cos(phi[j])) + abs(math.sin(phi[j])))  # centre to corner
+                grow = spread * reach  # the robot may be anywhere near its cell's mass
+                ta = tr[0] + rho_extra[j, 0] - grow
+                td = tr[3] + rho_extra[j, 3] + grow
+                tb = tr[1] + rho_extra[j, 1] - grow
+                tc = tr[2] + rho_extra[j, 2] + grow
+                dband = dist[lo_i:hi_i]  # distances of cell centres: a cell's reach wider
+                i0 = lo_i + np.searchsorted(dband, rho_o + ta - reach)
+                i1 = lo_i + np.searchsorted(dband, rho_o + td + reach, side="right")
+                kj = k_th + theta_extra[j, 0]
+                sj = s_th + theta_extra[j, 1]
+                cphi, sphi = math.cos(phi[j]), math.sin(phi[j])
+                # the induced heading of either side of the line, and its cos and sin
+                th_p = wrap(phi[j] + math.pi - theta_o)
+                th_m = wrap(phi[j] - theta_o)
+                ct_p, st_p = math.cos(th_p), math.sin(th_p)
+                ct_m, st_m = math.cos(th_m), math.sin(th_m)
+                for i in range(i0, i1):
+                    q = cell[i]
+                    qr = q // cols
+                    qc = q - qr * cols
+                    if qr < r0 or qr >= r1 or qc < c0 or qc >= c1:
+                        continue
+                    # distance from the cell's mass (its sub-cell position), not its centre
+                    mx, my = off_x[q] * cs, off_y[q] * cs
+                    d_mass = abs(side[i] * dist[i] + mx * cphi + my * sphi)
+                    e = d_mass - rho_o
+                    if e < tb:
+                        mu = (e - ta) / max(tb - ta, 1e-12)
+                    elif e > tc:
+                        mu = (td - e) / max(td - tc, 1e-12)
+                    else:
+                        mu = 1.0
+                    if mu <= 0.0:
+                        continue
+                    if side[i] > 0:
+                        th, ct, st = th_p, ct_p, st_p
+                    else:
+                        th, ct, st = th_m, ct_m, st_m
+                    x = x0 + (qc + 0.5) * cs + mx
+                    y = y0 + (qr + 0.5) * cs + my
+                    ok = True
+                    for m in range(2):
+                        px = x + ct * ends_b[m, 0] - st * ends_b[m, 1] - start[j, 0]
+                        py = y + st * ends_b[m, 0] + ct * ends_b[m, 1] - start[j, 1]
+                        t = px * unit[j, 0] + py * unit[j, 1]
+                        if t < -margin or t > length[j] + margin:
+                            ok = False
+                            break
+                    if not ok:
+                        continue
+                    if s_h[q] <= 0.0:
+                        touched[n] = q
+                        n += 1
+                        s_h[q], s_c[q], s_k[q], s_s[q] = mu, th, kj, sj
+                    elif two:
+                        a = insert2(s_h[q], s_c[q], s_k[q], s_s[q], s_h2[q], s_c2[q], s_k2[q],
+                                    s_s2[q], mu, th, kj, sj, 0.0)
+                        s_h[q], s_c[q], s_k[q], s_s[q] = a[0], a[1], a[2], a[3]
+                        s_h2[q], s_c2[q], s_k2[q], s_s2[q] = a[4], a[5], a[6], a[7]
+                        if a[8] > s_low[q]:
+                            s_low[q] = a[8]
+                    else:
+                        h, c, k, s, dropped = trap_union(s_h[q], s_c[q], s_k[q], s_s[q], mu,
+                                                         th, kj, sj)
+                        s_h[q], s_c[q], s_k[q], s_s[q] = h, c, k, s
+                        if dropped > s_low[q]:
+                            s_low[q] = dropped
+    cells = touched[:n].copy()
+    o = [np.empty(n, np.float32) for _ in range(9)]
+    for i in range(n):
+        q = cells[i]
+        o[0][i], o[1][i], o[2][i], o[3][i], o[4][i] = s_h[q], s_c[q], s_k[q], s_s[q], s_low[q]
+        o[5][i], o[6][i], o[7][i], o[8][i] = s_h2[q], s_c2[q], s_k2[q], s_s2[q]
+        s_h[q] = 0.0
+        s_h2[q] = 0.0
+        s_low[q] = 0.0
+    return cells, o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7], o[8]
 
 
 def observation_floor(length: float, config: GridConfig) -> float:
@@ -408,17 +465,12 @@ class Observer:
         self._ranges = {"laser": lr, "sonar": sr}
         self._grid, self._line_map = grid, line_map
         self._bands: dict[str, BandIndex] = {}
+        self._band_arrays: dict[str, tuple] = {}
         ncell = grid.height.size
-        self._h = np.zeros(ncell, np.float32)
-        self._c = np.zeros(ncell, np.float32)
-        self._k = np.zeros(ncell, np.float32)
-        self._s = np.zeros(ncell, np.float32)
-        self._low = np.zeros(ncell, np.float32)
         self._two = config.belief != "paper"
-        self._h2 = np.zeros(ncell, np.float32)
-        self._c2 = np.zeros(ncell, np.float32)
-        self._k2 = np.zeros(ncell, np.float32)
-        self._s2 = np.zeros(ncell, np.float32)
+        # per cell, reset after every call: height, centre, core, support, low, and the
+        # second hypothesis' height, centre, core, support
+        self._scratch = np.zeros((9, ncell), np.float32)
         self._zero_offsets = np.zeros(ncell, np.float32)
         self._touched = np.zeros(ncell, np.int32)
 
@@ -430,6 +482,7 @@ class Observer:
 
             self._bands[kind] = cached_band_index(self._grid, self._line_map, self.config, kind,
                                                   self._ranges[kind])
+            self._band_arrays[kind] = self._bands[kind].arrays()
         return self._bands[kind]
 
     def model(self, segs: FuzzySegments, i: int,
@@ -440,38 +493,33 @@ class Observer:
         are taken from each cell's mass position (its sub-cell offset) instead of its centre."""
         r0, r1, c0, c1 = window if window is not None else (0, self.shape[0], 0, self.shape[1])
         if grid is not None:
-            off_x, off_y = grid.offset_x, grid.offset_y
+            off_x, off_y = grid.offset_x.reshape(-1), grid.offset_y.reshape(-1)
         else:
             off_x = off_y = self._zero_offsets
         cfg = self.config
-        band = self.band("sonar" if int(segs.source[i]) == Sensor.SONAR else "laser")
-        t = np.asarray(segs.t_rho[i], float)
+        sonar = int(segs.source[i]) == Sensor.SONAR
+        kind = "sonar" if sonar else "laser"
+        if kind not in self._band_arrays:
+            self.band(kind)
+        t = segs.t_rho[i].tolist()
         v1 = max(0.5 * (t[2] - t[1]), cfg.rho_core_min)
         v0 = max(0.5 * (t[3] - t[0]), cfg.rho_support_min, v1)
         tr = np.array([-v0, -v1, v1, v0])
-        tt = np.asarray(segs.t_theta[i], float)
+        tt = segs.t_theta[i].tolist()
         k_th = 0.5 * (tt[2] - tt[1]) + math.radians(cfg.heading_core_map_deg)
         s_th = max(0.5 * (tt[3] - tt[0]) + math.radians(cfg.heading_support_map_deg), k_th)
-        if int(segs.source[i]) == Sensor.SONAR:  # a sonar line's orientation is its weakest part
+        if sonar:  # a sonar line's orientation is its weakest part
             k_th += math.radians(cfg.sonar_heading_extra_deg)
             s_th += math.radians(cfg.sonar_heading_extra_deg)
-        ends_b = np.stack([segs.start[i], segs.end[i]]).astype(float)
+        ends_b = np.array([segs.start[i], segs.end[i]], float)
+        # as FuzzySegments.lengths computes it (same digits), for this row only
+        length = float(np.linalg.norm((segs.end[i] - segs.start[i])[None], axis=1)[0])
         geom = (float(self.origin[0]), float(self.origin[1]), float(self.cell_size),
                 int(self.shape[1]))
         obs = (float(segs.rho[i]), float(segs.theta[i]), tr, float(k_th), float(s_th), ends_b,
-               float(cfg.extent_margin + cfg.extent_margin_rel * segs.lengths[i]))
-        scratch = (self._h, self._c, self._k, self._s, self._low, self._touched,
-                   self._h2, self._c2, self._k2, self._s2)
-        n = _sensor_model(band.arrays(), geom, obs, (int(r0), int(r1), int(c0), int(c1)),
-                          (off_x.reshape(-1), off_y.reshape(-1), float(cfg.cell_spread)),
-                          scratch, self._two)
-        cells = self._touched[:n].copy()
-        out = SensorModel(cells, self._h[cells].copy(), self._c[cells].copy(),
-                          self._k[cells].copy(), self._s[cells].copy(),
-                          self._low[cells].copy(), observation_floor(float(segs.lengths[i]), cfg),
-                          self._h2[cells].copy(), self._c2[cells].copy(), self._k2[cells].copy(),
-                          self._s2[cells].copy())
-        self._h[cells] = 0.0
-        self._h2[cells] = 0.0
-        self._low[cells] = 0.0
-        return out
+               float(cfg.extent_margin + cfg.extent_margin_rel * length))
+        cells, h, c, k, s, low, h2, c2, k2, s2 = _sensor_model(
+            self._band_arrays[kind], geom, obs, (int(r0), int(r1), int(c0), int(c1)),
+            (off_x, off_y, float(cfg.cell_spread)), (self._scratch, self._touched), self._two)
+        return SensorModel(cells, h, c, k, s, low, observation_floor(length, cfg), h2, c2, k2,
+                           s2)
