@@ -14,7 +14,6 @@ numba's cache is the CLI's (warm after ``make install``).
 from __future__ import annotations
 
 import argparse
-import os
 import resource
 import subprocess
 import tempfile

@@ -36,7 +36,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy import ndimage
 
 from ..config import GridConfig
 from ..geometry import line_from_endpoints
@@ -48,6 +47,8 @@ LASER_TARGETS = ("wall",)
 LASER_OCCLUDERS = ("wall", "dark")
 
 
+VISIBILITY_BRUTE_MAX = 64  # segments: more are swept with buckets (same pairs, see the test)
+VISIBILITY_BUCKET = 16  # cells, side of the visibility sweep's segment buckets
 BLOCK = 8  # cells, side of the band index's square blocks (measured: 8 beats 4 and 16)
 
 
@@ -207,6 +208,199 @@ def _visibility(x0: float, y0: float, cs: float, rows: int, cols: int, starts: n
     return out_cell[:n], out_seg[:n], True
 
 
+@njit(cache=True)
+def _visibility_buckets(x0: float, y0: float, cs: float, rows: int, cols: int,
+                        starts: np.ndarray, ends: np.ndarray, occluder: np.ndarray,
+                        target: np.ndarray, max_range: float, nbins: int, cap: int,
+                        bucket: int) -> tuple[np.ndarray, np.ndarray, bool]:
+    """:func:`_visibility` with the segments bucketed by block of ``bucket`` cells (each in
+    every block its bounding box overlaps): a cell visits the blocks ring by ring around
+    its own and stops once the next ring lies beyond the range or beyond the farthest hit
+    of every bin, so a map of many segments costs what the segments near each cell cost.
+    Per bin the hit is the nearest, ties to the lower segment index, as in the plain
+    sweep (which visits segments in index order and keeps the first of equal hits)."""
+    n_seg = len(starts)
+    b_rows, b_cols = (rows + bucket - 1) // bucket, (cols + bucket - 1) // bucket
+    use = np.zeros(n_seg, np.bool_)
+    lo_r = np.zeros(n_seg, np.int64)
+    hi_r = np.zeros(n_seg, np.int64)
+    lo_c = np.zeros(n_seg, np.int64)
+    hi_c = np.zeros(n_seg, np.int64)
+    count = np.zeros(b_rows * b_cols + 1, np.int64)
+    side = bucket * cs
+    for k in range(n_seg):
+        use[k] = occluder[k] or target[k]
+        if not use[k]:
+            continue
+        xa, xb = min(starts[k, 0], ends[k, 0]), max(starts[k, 0], ends[k, 0])
+        ya, yb = min(starts[k, 1], ends[k, 1]), max(starts[k, 1], ends[k, 1])
+        lo_c[k] = min(max(int(math.floor((xa - x0) / side)), 0), b_cols - 1)
+        hi_c[k] = min(max(int(math.floor((xb - x0) / side)), 0), b_cols - 1)
+        lo_r[k] = min(max(int(math.floor((ya - y0) / side)), 0), b_rows - 1)
+        hi_r[k] = min(max(int(math.floor((yb - y0) / side)), 0), b_rows - 1)
+        for br in range(lo_r[k], hi_r[k] + 1):
+            for bc in range(lo_c[k], hi_c[k] + 1):
+                count[br * b_cols + bc + 1] += 1
+    for b in range(b_rows * b_cols):
+        count[b + 1] += count[b]
+    fill = count[:-1].copy()
+    members = np.empty(count[-1], np.int32)
+    for k in range(n_seg):
+        if not use[k]:
+            continue
+        for br in range(lo_r[k], hi_r[k] + 1):
+            for bc in range(lo_c[k], hi_c[k] + 1):
+                b = br * b_cols + bc
+                members[fill[b]] = k
+                fill[b] += 1
+    out_cell = np.empty(cap, np.int32)
+    out_seg = np.empty(cap, np.int32)
+    n = 0
+    zbuf = np.empty(nbins)
+    zk = np.empty(nbins, np.int64)
+    owner = np.empty(nbins, np.int32)
+    seen = np.zeros(n_seg, np.bool_)
+    done = np.full(n_seg, -1, np.int64)
+    step = 2.0 * math.pi / nbins
+    cosb = np.empty(nbins)
+    sinb = np.empty(nbins)
+    for b in range(nbins):
+        cosb[b] = math.cos(-math.pi + (b + 0.5) * step)
+        sinb[b] = math.sin(-math.pi + (b + 0.5) * step)
+    max_ring = max(b_rows, b_cols)
+    for r in range(rows):
+        cy = y0 + (r + 0.5) * cs
+        for c in range(cols):
+            cx = x0 + (c + 0.5) * cs
+            cell_id = r * cols + c
+            zbuf[:] = np.inf
+            zk[:] = n_seg
+            owner[:] = -1
+            br0, bc0 = r // bucket, c // bucket
+            for ring in range(max_ring + 1):
+                # every segment not yet visited lies at least (ring - 1) blocks away
+                if ring >= 2:
+                    bound = (ring - 1) * side
+                    if bound > max_range:
+                        break
+                    zmax = 0.0
+                    for b in range(nbins):
+                        if zbuf[b] > zmax:
+                            zmax = zbuf[b]
+                    if bound > zmax * (1.0 + 1e-9) + 1e-9:
+                        break
+                for br in range(br0 - ring, br0 + ring + 1):
+                    if br < 0 or br >= b_rows:
+                        continue
+                    edge = br == br0 - ring or br == br0 + ring
+                    bc_step = 1 if edge else 2 * ring
+                    for bc in range(bc0 - ring, bc0 + ring + 1, max(bc_step, 1)):
+                        if bc < 0 or bc >= b_cols:
+                            continue
+                        blk = br * b_cols + bc
+                        for m in range(count[blk], count[blk + 1]):
+                            k = members[m]
+                            if done[k] == cell_id:
+                                continue
+                            done[k] = cell_id
+                            ax, ay = starts[k, 0] - cx, starts[k, 1] - cy
+                            ex, ey = ends[k, 0] - starts[k, 0], ends[k, 1] - starts[k, 1]
+                            ll = ex * ex + ey * ey
+                            u = 0.0 if ll <= 0 else min(max(-(ax * ex + ay * ey) / ll, 0.0), 1.0)
+                            qx, qy = ax + u * ex, ay + u * ey
+                            if qx * qx + qy * qy > max_range * max_range:
+                                continue
+                            a0 = math.atan2(ay, ax)
+                            a1 = math.atan2(ay + ey, ax + ex)
+                            span = wrap(a1 - a0)
+                            lo = a0 if span >= 0 else a1
+                            width = abs(span)
+                            b0 = int(math.ceil((lo + math.pi) / step - 0.5))
+                            b1 = int(math.floor((lo + width + math.pi) / step - 0.5))
+                            num = ax * ey - ay * ex
+                            tk = target[k]
+                            for bb in range(b0, b1 + 1):
+                                b = bb % nbins
+                                den = cosb[b] * ey - sinb[b] * ex
+                                if abs(den) < 1e-12:
+                                    continue
+                                t = num / den
+                                if t <= 0 or t > zbuf[b] or (t == zbuf[b] and k > zk[b]):
+                                    continue
+                                zbuf[b] = t
+                                zk[b] = k
+                                owner[b] = k if (tk and t <= max_range) else -2
+            for b in range(nbins):
+                k = owner[b]
+                if k >= 0 and not seen[k]:
+                    seen[k] = True
+                    if n >= cap:
+                        return out_cell[:n], out_seg[:n], False
+                    out_cell[n] = cell_id
+                    out_seg[n] = k
+                    n += 1
+            for b in range(nbins):
+                if owner[b] >= 0:
+                    seen[owner[b]] = False
+    return out_cell[:n], out_seg[:n], True
+
+
+@njit(cache=True)
+def _collinear_candidates(phi: np.ndarray, p: np.ndarray, mid: np.ndarray, offset: float,
+                          angle: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per segment ``j``, the other segments (ascending) within ``angle`` [rad] (mod π) and
+    whose midpoint lies within ``offset`` [m] of line ``j``, each threshold a little looser
+    than the exact test (a superset): CSR ``(beg (S+1,), index)``. Segments are bucketed by
+    direction, so only those of the neighbouring direction buckets are compared."""
+    n = len(phi)
+    slack_a, slack_o = angle * 1e-6 + 1e-9, offset * 1e-6 + 1e-9
+    nb = max(1, min(4096, int(math.pi / max(angle + slack_a, 1e-9))))
+    width = math.pi / nb
+    key = np.empty(n, np.int64)
+    for k in range(n):
+        key[k] = min(int((phi[k] % math.pi) / width), nb - 1)
+    order = np.argsort(key, kind="mergesort")
+    beg_b = np.zeros(nb + 1, np.int64)
+    for k in range(n):
+        beg_b[key[k] + 1] += 1
+    for b in range(nb):
+        beg_b[b + 1] += beg_b[b]
+    counts = np.zeros(n + 1, np.int64)
+    out = np.empty(0, np.int32)
+    for rep in range(2):  # count, then fill
+        if rep == 1:
+            for j in range(n):
+                counts[j + 1] += counts[j]
+            out = np.empty(counts[n], np.int32)
+        for j in range(n):
+            cj, sj = math.cos(phi[j]), math.sin(phi[j])
+            fill = counts[j]
+            got = 0
+            mark_lo = key[j] - 1
+            for db in range(3 if nb > 2 else nb):
+                b = (mark_lo + db) % nb if nb > 2 else db
+                for t in range(beg_b[b], beg_b[b + 1]):
+                    k = order[t]
+                    if k == j:
+                        continue
+                    d = (phi[k] - phi[j]) % math.pi
+                    d = min(d, math.pi - d)
+                    if d >= angle + slack_a:
+                        continue
+                    if abs(mid[k, 0] * cj + mid[k, 1] * sj - p[j]) >= offset + slack_o:
+                        continue
+                    if rep == 0:
+                        got += 1
+                    else:
+                        out[fill] = k
+                        fill += 1
+            if rep == 0:
+                counts[j + 1] = got
+            else:
+                out[counts[j]:fill].sort()
+    return counts, out
+
+
 def collinear_extents(line_map: LineMap, p: np.ndarray, phi: np.ndarray, gap: float,
                       offset: float, angle: float
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -224,15 +418,20 @@ def collinear_extents(line_map: LineMap, p: np.ndarray, phi: np.ndarray, gap: fl
     start = np.array(line_map.starts, dtype=float)
     lo, hi = np.zeros(n), length.copy()
     mid = 0.5 * (line_map.starts + line_map.ends)
+    # a superset of each segment's collinear ones (looser thresholds, plain arithmetic),
+    # then the exact test below on those only: a map of many segments is not n² numpy work
+    cand_beg, cands = _collinear_candidates(np.asarray(phi, float), np.asarray(p, float), mid,
+                                           offset, angle)
     for j in range(n):
+        cand = cands[cand_beg[j]:cand_beg[j + 1]]
+        if len(cand) == 0:
+            continue
         # lines are undirected: the angle between them is taken modulo π; the offset is
         # that of each segment's midpoint from line j (not of the lines at the origin,
         # which a small angle difference far from the origin would inflate)
-        dphi = np.abs(np.angle(np.exp(2j * (phi - phi[j])))) / 2
-        off = np.abs(mid @ np.array([np.cos(phi[j]), np.sin(phi[j])]) - p[j])
-        same = (off < offset) & (dphi < angle)
-        same[j] = False
-        ks = np.nonzero(same)[0]
+        dphi = np.abs(np.angle(np.exp(2j * (phi[cand] - phi[j])))) / 2
+        off = np.abs(mid[cand] @ np.array([np.cos(phi[j]), np.sin(phi[j])]) - p[j])
+        ks = cand[(off < offset) & (dphi < angle)]
         if len(ks) == 0:
             continue
         ta = (line_map.starts[ks] - start[j]) @ unit[j]
@@ -250,35 +449,71 @@ def collinear_extents(line_map: LineMap, p: np.ndarray, phi: np.ndarray, gap: fl
     return start, unit, hi - lo
 
 
+@njit(cache=True)
+def _dilate_kernel(cells: np.ndarray, segs: np.ndarray, rows: int, cols: int, n_seg: int,
+                   r: int, disc: np.ndarray, cap: int
+                   ) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Per segment (ascending), its seeing cells grown by ``disc`` ((2r+1)², centred), in
+    row-major order; the flag is False when more than ``cap`` pairs result."""
+    order = np.argsort(segs, kind="mergesort")
+    out_c = np.empty(cap, np.int32)
+    out_s = np.empty(cap, np.int32)
+    n = 0
+    i = 0
+    m = len(order)
+    while i < m:
+        j = segs[order[i]]
+        e = i
+        ra, rb, ca, cb = rows, -1, cols, -1
+        while e < m and segs[order[e]] == j:
+            q = cells[order[e]]
+            qr, qc = q // cols, q % cols
+            ra, rb, ca, cb = min(ra, qr), max(rb, qr), min(ca, qc), max(cb, qc)
+            e += 1
+        ra, rb = max(0, ra - r), min(rows, rb + r + 1)
+        ca, cb = max(0, ca - r), min(cols, cb + r + 1)
+        h, w = rb - ra, cb - ca
+        mask = np.zeros((h, w), np.bool_)
+        for t in range(i, e):
+            q = cells[order[t]]
+            qr, qc = q // cols - ra, q % cols - ca
+            for dr in range(-r, r + 1):
+                rr = qr + dr
+                if rr < 0 or rr >= h:
+                    continue
+                for dc in range(-r, r + 1):
+                    cc = qc + dc
+                    if 0 <= cc < w and disc[dr + r, dc + r]:
+                        mask[rr, cc] = True
+        for rr in range(h):
+            for cc in range(w):
+                if mask[rr, cc]:
+                    if n >= cap:
+                        return out_c[:n], out_s[:n], False
+                    out_c[n] = (rr + ra) * cols + cc + ca
+                    out_s[n] = j
+                    n += 1
+        i = e
+    return out_c[:n], out_s[:n], True
+
+
 def _dilate_visibility(cells: np.ndarray, segs: np.ndarray, rows: int, cols: int, n_seg: int,
                        radius_cells: float) -> tuple[np.ndarray, np.ndarray]:
     """Grow each segment's set of seeing cells by a disc of ``radius_cells``: a segment seen
-    from a cell centre is seen by a sensor anywhere near it (conservative visibility)."""
+    from a cell centre is seen by a sensor anywhere near it (conservative visibility).
+    Pairs grouped by segment (ascending), each segment's cells in row-major order."""
     r = int(math.floor(radius_cells))
-    if r < 1:
+    if r < 1 or len(cells) == 0:
         return cells, segs
     yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
     disc = xx * xx + yy * yy <= radius_cells * radius_cells
-    out_c, out_s = [], []
-    order = np.argsort(segs, kind="stable")
-    bounds = np.searchsorted(segs[order], np.arange(n_seg + 1))
-    for j in range(n_seg):
-        mine = cells[order[bounds[j]:bounds[j + 1]]]
-        if len(mine) == 0:
-            continue
-        rr, cc = mine // cols, mine % cols
-        # dilate inside the segment's bounding box grown by the radius only
-        ra, rb = max(0, rr.min() - r), min(rows, rr.max() + r + 1)
-        ca, cb = max(0, cc.min() - r), min(cols, cc.max() + r + 1)
-        mask = np.zeros((rb - ra, cb - ca), bool)
-        mask[rr - ra, cc - ca] = True
-        gr, gc = np.nonzero(ndimage.binary_dilation(mask, structure=disc))
-        idx = ((gr + ra) * cols + (gc + ca)).astype(np.int32)
-        out_c.append(idx)
-        out_s.append(np.full(len(idx), j, np.int32))
-    if not out_c:
-        return cells, segs
-    return np.concatenate(out_c), np.concatenate(out_s)
+    cap = 8 * len(cells) + 1024  # doubled (and the work redone) when it does not hold
+    while True:
+        out_c, out_s, complete = _dilate_kernel(cells.astype(np.int64), segs.astype(np.int64),
+                                                rows, cols, n_seg, r, disc, cap)
+        if complete:
+            return out_c, out_s
+        cap *= 2
 
 
 def build_band_index(grid: PossibilityGrid, line_map: LineMap, config: GridConfig,
@@ -295,10 +530,13 @@ def build_band_index(grid: PossibilityGrid, line_map: LineMap, config: GridConfi
     rows, cols = grid.shape
     cap = rows * cols * 16 + 1024
     while True:
-        cells, segs, complete = _visibility(
-            grid.origin[0], grid.origin[1], grid.cell_size, rows, cols, line_map.starts,
-            line_map.ends, occluder, target, float(max_range + config.range_slack),
-            int(config.visibility_bins), cap)
+        args = (grid.origin[0], grid.origin[1], grid.cell_size, rows, cols, line_map.starts,
+                line_map.ends, occluder, target, float(max_range + config.range_slack),
+                int(config.visibility_bins), cap)
+        if np.count_nonzero(occluder | target) > VISIBILITY_BRUTE_MAX:
+            cells, segs, complete = _visibility_buckets(*args, VISIBILITY_BUCKET)
+        else:
+            cells, segs, complete = _visibility(*args)
         if complete:
             break
         cap *= 2
