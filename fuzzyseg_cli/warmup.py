@@ -19,6 +19,25 @@ from .cli import main as cli_main
 WARMUP_SECONDS = 30  # s of simulated log: long enough to converge and track
 
 
+def warm_band_index() -> None:
+    """Compile the band index's build kernels, which a run whose band index is already in
+    the cache never calls: the bucketed visibility sweep (maps of more than
+    ``VISIBILITY_BRUTE_MAX`` segments), the dilation and the collinear candidates."""
+    import numpy as np
+
+    from .config import Config
+    from .grid.belief import PossibilityGrid
+    from .grid.observe import VISIBILITY_BRUTE_MAX, build_band_index
+    from .linemap import LineMap
+
+    rng = np.random.default_rng(0)
+    n = VISIBILITY_BRUTE_MAX + 8
+    starts = rng.uniform(0.0, 3.0, (n, 2))
+    line_map = LineMap(starts, starts + rng.uniform(-0.3, 0.3, (n, 2)), np.array(["wall"] * n))
+    cfg = Config().grid
+    build_band_index(PossibilityGrid.ignorance(line_map, cfg), line_map, cfg, "laser", 2.0)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     quiet = "--quiet" in argv or "-q" in argv
@@ -39,6 +58,7 @@ def main(argv: list[str] | None = None) -> int:
             rc = cli_main([*args, "--quiet"])
             if rc != 0:
                 return rc
+    warm_band_index()
     if not quiet:
         print(f"fuzzyseg: kernels compiled and cached ({time.process_time() - t0:.0f} s CPU)",
               file=sys.stderr)

@@ -18,7 +18,7 @@ from .belief import PossibilityGrid
 from .observe import BandIndex, build_band_index
 
 KIND = "band-index"
-FORMAT = 2  # the layout of BandIndex: 2 = entries grouped by block, then segment
+FORMAT = 3  # the layout of BandIndex: entries grouped by block, then segment (2: a draft)
 
 
 def band_key(grid: PossibilityGrid, line_map: LineMap, config: GridConfig, kind: str,
