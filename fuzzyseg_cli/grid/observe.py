@@ -47,8 +47,8 @@ LASER_TARGETS = ("wall",)
 LASER_OCCLUDERS = ("wall", "dark")
 
 
-VISIBILITY_BRUTE_MAX = 64  # segments: more are swept with buckets (same pairs, see the test)
-VISIBILITY_BUCKET = 16  # cells, side of the visibility sweep's segment buckets
+VISIBILITY_BRUTE_MAX = 256  # segments: more are swept with buckets (same pairs, see the test)
+VISIBILITY_BUCKET_SEGMENTS = 16  # -, segments per bucket of the visibility sweep, on average
 BLOCK = 8  # cells, side of the band index's square blocks (measured: 8 beats 4 and 16)
 
 
@@ -209,6 +209,33 @@ def _visibility(x0: float, y0: float, cs: float, rows: int, cols: int, starts: n
 
 
 @njit(cache=True)
+def _block_hidden(cx: float, cy: float, xa: float, ya: float, side: float, zbuf: np.ndarray,
+                  step: float) -> bool:
+    """Whether every bin ray from (cx, cy) towards the square [xa, xa+side]×[ya, ya+side]
+    (not holding the point) already hits something nearer than the square (with margins:
+    one bin each way, a relative 1e-9): nothing in it can be the first hit of any bin."""
+    dx = max(xa - cx, 0.0, cx - (xa + side))
+    dy = max(ya - cy, 0.0, cy - (ya + side))
+    dmin = math.sqrt(dx * dx + dy * dy)
+    if dmin <= 0.0:
+        return False
+    mid = math.atan2(ya + 0.5 * side - cy, xa + 0.5 * side - cx)
+    lo, hi = 0.0, 0.0
+    for corner in range(4):
+        px = xa + (side if corner % 2 else 0.0)
+        py = ya + (side if corner >= 2 else 0.0)
+        rel = wrap(math.atan2(py - cy, px - cx) - mid)
+        lo, hi = min(lo, rel), max(hi, rel)
+    nbins = len(zbuf)
+    b0 = int(math.ceil((mid + lo + math.pi) / step - 0.5)) - 1
+    b1 = int(math.floor((mid + hi + math.pi) / step - 0.5)) + 1
+    for bb in range(b0, b1 + 1):
+        if zbuf[bb % nbins] * (1.0 + 1e-9) + 1e-9 >= dmin:
+            return False
+    return True
+
+
+@njit(cache=True)
 def _visibility_buckets(x0: float, y0: float, cs: float, rows: int, cols: int,
                         starts: np.ndarray, ends: np.ndarray, occluder: np.ndarray,
                         target: np.ndarray, max_range: float, nbins: int, cap: int,
@@ -218,7 +245,8 @@ def _visibility_buckets(x0: float, y0: float, cs: float, rows: int, cols: int,
     its own and stops once the next ring lies beyond the range or beyond the farthest hit
     of every bin, so a map of many segments costs what the segments near each cell cost.
     Per bin the hit is the nearest, ties to the lower segment index, as in the plain
-    sweep (which visits segments in index order and keeps the first of equal hits)."""
+    sweep (which visits segments in index order and keeps the first of equal hits). The
+    output grows past ``cap`` as needed (the flag is always True)."""
     n_seg = len(starts)
     b_rows, b_cols = (rows + bucket - 1) // bucket, (cols + bucket - 1) // bucket
     use = np.zeros(n_seg, np.bool_)
@@ -253,8 +281,8 @@ def _visibility_buckets(x0: float, y0: float, cs: float, rows: int, cols: int,
                 b = br * b_cols + bc
                 members[fill[b]] = k
                 fill[b] += 1
-    out_cell = np.empty(cap, np.int32)
-    out_seg = np.empty(cap, np.int32)
+    out_cell = np.empty(max(cap, 16), np.int32)
+    out_seg = np.empty(max(cap, 16), np.int32)
     n = 0
     zbuf = np.empty(nbins)
     zk = np.empty(nbins, np.int64)
@@ -277,18 +305,31 @@ def _visibility_buckets(x0: float, y0: float, cs: float, rows: int, cols: int,
             zk[:] = n_seg
             owner[:] = -1
             br0, bc0 = r // bucket, c // bucket
+            zlim2 = np.inf
             for ring in range(max_ring + 1):
-                # every segment not yet visited lies at least (ring - 1) blocks away
-                if ring >= 2:
-                    bound = (ring - 1) * side
-                    if bound > max_range:
+                # every segment not yet visited lies outside the square of the rings so
+                # far: at least ``bound`` from the cell centre (a side at the grid's edge
+                # does not count: segments beyond it are listed in the edge blocks)
+                if ring >= 1:
+                    bound = np.inf
+                    if bc0 - ring + 1 > 0:
+                        bound = min(bound, cx - (x0 + (bc0 - ring + 1) * side))
+                    if bc0 + ring < b_cols:
+                        bound = min(bound, x0 + (bc0 + ring) * side - cx)
+                    if br0 - ring + 1 > 0:
+                        bound = min(bound, cy - (y0 + (br0 - ring + 1) * side))
+                    if br0 + ring < b_rows:
+                        bound = min(bound, y0 + (br0 + ring) * side - cy)
+                    if bound > max_range * (1.0 + 1e-9) + 1e-9:
                         break
                     zmax = 0.0
                     for b in range(nbins):
                         if zbuf[b] > zmax:
                             zmax = zbuf[b]
-                    if bound > zmax * (1.0 + 1e-9) + 1e-9:
+                    zlim = zmax * (1.0 + 1e-9) + 1e-9
+                    if bound > zlim:
                         break
+                    zlim2 = zlim * zlim  # a segment farther than every bin's hit is hidden
                 for br in range(br0 - ring, br0 + ring + 1):
                     if br < 0 or br >= b_rows:
                         continue
@@ -298,6 +339,15 @@ def _visibility_buckets(x0: float, y0: float, cs: float, rows: int, cols: int,
                         if bc < 0 or bc >= b_cols:
                             continue
                         blk = br * b_cols + bc
+                        if count[blk + 1] == count[blk]:
+                            continue
+                        # (checked only while some bin is open: else the ring bound
+                        # above prunes as well, for less)
+                        if (ring >= 1 and zlim2 == np.inf and count[blk + 1] - count[blk] > 32
+                                and 0 < br < b_rows - 1 and 0 < bc < b_cols - 1
+                                and _block_hidden(cx, cy, x0 + bc * side, y0 + br * side,
+                                                  side, zbuf, step)):
+                            continue  # every bin towards this block hits nearer
                         for m in range(count[blk], count[blk + 1]):
                             k = members[m]
                             if done[k] == cell_id:
@@ -309,6 +359,8 @@ def _visibility_buckets(x0: float, y0: float, cs: float, rows: int, cols: int,
                             u = 0.0 if ll <= 0 else min(max(-(ax * ex + ay * ey) / ll, 0.0), 1.0)
                             qx, qy = ax + u * ex, ay + u * ey
                             if qx * qx + qy * qy > max_range * max_range:
+                                continue
+                            if qx * qx + qy * qy > zlim2:
                                 continue
                             a0 = math.atan2(ay, ax)
                             a1 = math.atan2(ay + ey, ax + ex)
@@ -334,8 +386,12 @@ def _visibility_buckets(x0: float, y0: float, cs: float, rows: int, cols: int,
                 k = owner[b]
                 if k >= 0 and not seen[k]:
                     seen[k] = True
-                    if n >= cap:
-                        return out_cell[:n], out_seg[:n], False
+                    if n >= len(out_cell):  # grow (a dense map sees many per cell)
+                        grown_c = np.empty(2 * len(out_cell), np.int32)
+                        grown_s = np.empty(2 * len(out_cell), np.int32)
+                        grown_c[:n] = out_cell[:n]
+                        grown_s[:n] = out_seg[:n]
+                        out_cell, out_seg = grown_c, grown_s
                     out_cell[n] = cell_id
                     out_seg[n] = k
                     n += 1
@@ -533,8 +589,11 @@ def build_band_index(grid: PossibilityGrid, line_map: LineMap, config: GridConfi
         args = (grid.origin[0], grid.origin[1], grid.cell_size, rows, cols, line_map.starts,
                 line_map.ends, occluder, target, float(max_range + config.range_slack),
                 int(config.visibility_bins), cap)
-        if np.count_nonzero(occluder | target) > VISIBILITY_BRUTE_MAX:
-            cells, segs, complete = _visibility_buckets(*args, VISIBILITY_BUCKET)
+        n_use = np.count_nonzero(occluder | target)
+        if n_use > VISIBILITY_BRUTE_MAX:
+            # buckets of ~VISIBILITY_BUCKET_SEGMENTS segments (2 to 32 cells a side)
+            side = math.sqrt(VISIBILITY_BUCKET_SEGMENTS * rows * cols / n_use)
+            cells, segs, complete = _visibility_buckets(*args, int(min(max(side, 2), 32)))
         else:
             cells, segs, complete = _visibility(*args)
         if complete:

@@ -99,7 +99,9 @@ def test_windowed_band_query_equals_the_full_scan(belief: str, seed: int) -> Non
 def test_bucketed_visibility_finds_the_brute_force_pairs(seed: int) -> None:
     rng = np.random.default_rng(100 + seed)
     cfg = GridConfig()
-    line_map = random_map(rng, int(rng.integers(20, 300)), w=9.0, h=6.0)
+    # seed 3: dense clutter (buckets of many segments, most hidden behind nearer ones)
+    n = 1500 if seed == 3 else int(rng.integers(20, 300))
+    line_map = random_map(rng, n, w=9.0, h=6.0)
     grid = PossibilityGrid.ignorance(line_map, cfg)
     rows, cols = grid.shape
     mats = line_map.materials
@@ -110,7 +112,7 @@ def test_bucketed_visibility_finds_the_brute_force_pairs(seed: int) -> None:
                 line_map.ends, occluder, target, max_range, int(cfg.visibility_bins),
                 rows * cols * 64)
         brute = observe._visibility(*args)
-        for bucket in (3, 16):
+        for bucket in (3, 16, 32):
             fast = observe._visibility_buckets(*args, bucket)
             assert brute[2] and fast[2]
             assert len(brute[0]) > 0
