@@ -402,19 +402,28 @@ def _visibility_buckets(x0: float, y0: float, cs: float, rows: int, cols: int,
 
 
 @njit(cache=True)
-def _collinear_candidates(phi: np.ndarray, p: np.ndarray, mid: np.ndarray, offset: float,
-                          angle: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per segment ``j``, the other segments (ascending) within ``angle`` [rad] (mod π) and
-    whose midpoint lies within ``offset`` [m] of line ``j``, each threshold a little looser
-    than the exact test (a superset): CSR ``(beg (S+1,), index)``. Segments are bucketed by
-    direction, so only those of the neighbouring direction buckets are compared."""
+def _collinear_candidates(phi: np.ndarray, p: np.ndarray, mid: np.ndarray, starts: np.ndarray,
+                          ends: np.ndarray, unit: np.ndarray, length: np.ndarray,
+                          offset: float, angle: float, gap: float
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """Per segment ``j``, a superset (ascending) of its collinear segments: within
+    ``angle`` [rad] (mod π), midpoint within ``offset`` [m] of line ``j``, each threshold a
+    little looser than the exact test; none when no such segment lies within ``gap`` [m]
+    (looser too) of ``j``'s extent, even through others (then the extent cannot grow).
+    CSR ``(beg (S+1,), index)``. Segments are bucketed by direction, so only those of the
+    neighbouring buckets are compared. (All of them, not only the reachable ones, go to
+    the exact test: its matrix products round alike only on the same rows.)"""
     n = len(phi)
-    slack_a, slack_o = angle * 1e-6 + 1e-9, offset * 1e-6 + 1e-9
+    slack_a, slack_o, slack_g = angle * 1e-6 + 1e-9, offset * 1e-6 + 1e-9, gap * 1e-6 + 1e-9
     nb = max(1, min(4096, int(math.pi / max(angle + slack_a, 1e-9))))
     width = math.pi / nb
+    cos2 = math.cos(2.0 * min(angle + slack_a, 0.5 * math.pi))
+    c2 = np.empty(n)
+    s2 = np.empty(n)
     key = np.empty(n, np.int64)
     for k in range(n):
         key[k] = min(int((phi[k] % math.pi) / width), nb - 1)
+        c2[k], s2[k] = math.cos(2.0 * phi[k]), math.sin(2.0 * phi[k])
     order = np.argsort(key, kind="mergesort")
     beg_b = np.zeros(nb + 1, np.int64)
     for k in range(n):
@@ -422,39 +431,49 @@ def _collinear_candidates(phi: np.ndarray, p: np.ndarray, mid: np.ndarray, offse
     for b in range(nb):
         beg_b[b + 1] += beg_b[b]
     counts = np.zeros(n + 1, np.int64)
-    out = np.empty(0, np.int32)
-    for rep in range(2):  # count, then fill
-        if rep == 1:
-            for j in range(n):
-                counts[j + 1] += counts[j]
-            out = np.empty(counts[n], np.int32)
-        for j in range(n):
-            cj, sj = math.cos(phi[j]), math.sin(phi[j])
-            fill = counts[j]
-            got = 0
-            mark_lo = key[j] - 1
-            for db in range(3 if nb > 2 else nb):
-                b = (mark_lo + db) % nb if nb > 2 else db
-                for t in range(beg_b[b], beg_b[b + 1]):
-                    k = order[t]
-                    if k == j:
-                        continue
-                    d = (phi[k] - phi[j]) % math.pi
-                    d = min(d, math.pi - d)
-                    if d >= angle + slack_a:
-                        continue
-                    if abs(mid[k, 0] * cj + mid[k, 1] * sj - p[j]) >= offset + slack_o:
-                        continue
-                    if rep == 0:
-                        got += 1
-                    else:
-                        out[fill] = k
-                        fill += 1
-            if rep == 0:
-                counts[j + 1] = got
-            else:
-                out[counts[j]:fill].sort()
-    return counts, out
+    out = np.empty(max(n, 16), np.int32)
+    cand = np.empty(n, np.int32)
+    k_lo = np.empty(n)
+    k_hi = np.empty(n)
+    for j in range(n):
+        cj, sj = math.cos(phi[j]), math.sin(phi[j])
+        m = 0
+        for db in range(3 if nb > 2 else nb):
+            b = (key[j] - 1 + db) % nb if nb > 2 else db
+            for t in range(beg_b[b], beg_b[b + 1]):
+                k = order[t]
+                if k == j:
+                    continue
+                # |Δφ mod π| < angle  ⇔  cos 2Δφ > cos 2·angle
+                if c2[k] * c2[j] + s2[k] * s2[j] <= cos2 - 1e-9:
+                    continue
+                if abs(mid[k, 0] * cj + mid[k, 1] * sj - p[j]) >= offset + slack_o:
+                    continue
+                ta = (starts[k, 0] - starts[j, 0]) * unit[j, 0] + (starts[k, 1]
+                                                                    - starts[j, 1]) * unit[j, 1]
+                tb = (ends[k, 0] - starts[j, 0]) * unit[j, 0] + (ends[k, 1]
+                                                                 - starts[j, 1]) * unit[j, 1]
+                cand[m] = k
+                k_lo[m], k_hi[m] = min(ta, tb), max(ta, tb)
+                m += 1
+        # the exact growth starts only from a segment within gap of [0, length]
+        lo, hi = 0.0, length[j]
+        reach = False
+        for i in range(m):
+            if k_lo[i] <= hi + gap + slack_g and k_hi[i] >= lo - gap - slack_g:
+                reach = True
+                break
+        fill = counts[j]
+        for i in range(m if reach else 0):
+            if fill >= len(out):
+                grown = np.empty(2 * len(out), np.int32)
+                grown[:fill] = out[:fill]
+                out = grown
+            out[fill] = cand[i]
+            fill += 1
+        out[counts[j]:fill].sort()
+        counts[j + 1] = fill
+    return counts, out[:counts[n]]
 
 
 def collinear_extents(line_map: LineMap, p: np.ndarray, phi: np.ndarray, gap: float,
@@ -476,8 +495,9 @@ def collinear_extents(line_map: LineMap, p: np.ndarray, phi: np.ndarray, gap: fl
     mid = 0.5 * (line_map.starts + line_map.ends)
     # a superset of each segment's collinear ones (looser thresholds, plain arithmetic),
     # then the exact test below on those only: a map of many segments is not n² numpy work
-    cand_beg, cands = _collinear_candidates(np.asarray(phi, float), np.asarray(p, float), mid,
-                                           offset, angle)
+    cand_beg, cands = _collinear_candidates(
+        np.asarray(phi, float), np.asarray(p, float), mid, np.asarray(line_map.starts, float),
+        np.asarray(line_map.ends, float), unit, length, offset, angle, gap)
     for j in range(n):
         cand = cands[cand_beg[j]:cand_beg[j + 1]]
         if len(cand) == 0:

@@ -150,7 +150,12 @@ def test_dilation_and_collinear_candidates_match_the_plain_forms() -> None:
     ends = np.concatenate([line_map.ends, line_map.ends + [[0.5, 0.0]]])  # shifted copies
     p, phi = line_from_endpoints(starts, ends)
     mid = 0.5 * (starts + ends)
-    beg, near = observe._collinear_candidates(phi, p, mid, 0.15, math.radians(5.0))
+    d = ends - starts
+    length = np.linalg.norm(d, axis=1)
+    unit = d / length[:, None]
+    # with a gap wider than the map, every collinear segment is reachable
+    beg, near = observe._collinear_candidates(phi, p, mid, starts, ends, unit, length, 0.15,
+                                              math.radians(5.0), 1e6)
     for j in range(len(phi)):
         dphi = np.abs(np.angle(np.exp(2j * (phi - phi[j])))) / 2
         off = np.abs(mid @ np.array([np.cos(phi[j]), np.sin(phi[j])]) - p[j])
