@@ -49,6 +49,7 @@ LASER_OCCLUDERS = ("wall", "dark")
 
 VISIBILITY_BRUTE_MAX = 256  # segments: more are swept with buckets (same pairs, see the test)
 VISIBILITY_BUCKET_SEGMENTS = 16  # -, segments per bucket of the visibility sweep, on average
+COLLINEAR_EXACT_MAX = 20_000  # segments: more take the compiled collinear growth
 BLOCK = 8  # cells, side of the band index's square blocks (measured: 8 beats 4 and 16)
 
 
@@ -476,6 +477,64 @@ def _collinear_candidates(phi: np.ndarray, p: np.ndarray, mid: np.ndarray, start
     return counts, out[:counts[n]]
 
 
+@njit(cache=True)
+def _collinear_growth(phi: np.ndarray, p: np.ndarray, mid: np.ndarray, starts: np.ndarray,
+                      ends: np.ndarray, unit: np.ndarray, length: np.ndarray, offset: float,
+                      angle: float, gap: float) -> tuple[np.ndarray, np.ndarray]:
+    """The extents ``(lo, hi)`` of :func:`collinear_extents` computed here in one pass, for
+    maps of more than ``COLLINEAR_EXACT_MAX`` segments: the same tests in plain arithmetic
+    (a product may round differently in the last bit from numpy's, at a threshold only)."""
+    n = len(phi)
+    nb = max(1, min(4096, int(math.pi / max(angle, 1e-9))))
+    width = math.pi / nb
+    cos2 = math.cos(2.0 * min(angle, 0.5 * math.pi))
+    c2 = np.empty(n)
+    s2 = np.empty(n)
+    key = np.empty(n, np.int64)
+    for k in range(n):
+        key[k] = min(int((phi[k] % math.pi) / width), nb - 1)
+        c2[k], s2[k] = math.cos(2.0 * phi[k]), math.sin(2.0 * phi[k])
+    order = np.argsort(key, kind="mergesort")
+    beg_b = np.zeros(nb + 1, np.int64)
+    for k in range(n):
+        beg_b[key[k] + 1] += 1
+    for b in range(nb):
+        beg_b[b + 1] += beg_b[b]
+    lo_out = np.zeros(n)
+    hi_out = length.copy()
+    k_lo = np.empty(n)
+    k_hi = np.empty(n)
+    for j in range(n):
+        cj, sj = math.cos(phi[j]), math.sin(phi[j])
+        m = 0
+        for db in range(3 if nb > 2 else nb):
+            b = (key[j] - 1 + db) % nb if nb > 2 else db
+            for t in range(beg_b[b], beg_b[b + 1]):
+                k = order[t]
+                if k == j or c2[k] * c2[j] + s2[k] * s2[j] <= cos2:
+                    continue
+                if abs(mid[k, 0] * cj + mid[k, 1] * sj - p[j]) >= offset:
+                    continue
+                ta = ((starts[k, 0] - starts[j, 0]) * unit[j, 0]
+                      + (starts[k, 1] - starts[j, 1]) * unit[j, 1])
+                tb = ((ends[k, 0] - starts[j, 0]) * unit[j, 0]
+                      + (ends[k, 1] - starts[j, 1]) * unit[j, 1])
+                k_lo[m], k_hi[m] = min(ta, tb), max(ta, tb)
+                m += 1
+        lo, hi = 0.0, length[j]
+        changed = True
+        while changed:
+            changed = False
+            for i in range(m):
+                if k_lo[i] <= hi + gap and k_hi[i] >= lo - gap:
+                    if k_lo[i] < lo:
+                        lo, changed = k_lo[i], True
+                    if k_hi[i] > hi:
+                        hi, changed = k_hi[i], True
+        lo_out[j], hi_out[j] = lo, hi
+    return lo_out, hi_out
+
+
 def collinear_extents(line_map: LineMap, p: np.ndarray, phi: np.ndarray, gap: float,
                       offset: float, angle: float
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -493,6 +552,12 @@ def collinear_extents(line_map: LineMap, p: np.ndarray, phi: np.ndarray, gap: fl
     start = np.array(line_map.starts, dtype=float)
     lo, hi = np.zeros(n), length.copy()
     mid = 0.5 * (line_map.starts + line_map.ends)
+    if n > COLLINEAR_EXACT_MAX:
+        lo, hi = _collinear_growth(np.asarray(phi, float), np.asarray(p, float), mid,
+                                   np.asarray(line_map.starts, float),
+                                   np.asarray(line_map.ends, float), unit, length, offset,
+                                   angle, gap)
+        return start + lo[:, None] * unit, unit, hi - lo
     # a superset of each segment's collinear ones (looser thresholds, plain arithmetic),
     # then the exact test below on those only: a map of many segments is not n² numpy work
     cand_beg, cands = _collinear_candidates(

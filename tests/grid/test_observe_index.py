@@ -215,3 +215,26 @@ def test_collinear_extents_equal_the_all_pairs_form(seed: int) -> None:
         for x, y in zip(got, want, strict=True):
             assert np.array_equal(x, y)
         assert (got[2] > np.linalg.norm(ends - starts, axis=1) + 1e-9).any()
+
+
+def test_compiled_collinear_growth_agrees_with_the_exact_form() -> None:
+    from fuzzyseg_cli.geometry import line_from_endpoints
+
+    rng = np.random.default_rng(5)
+    base = random_map(rng, 80)
+    cut = []
+    for s, e in zip(base.starts, base.ends, strict=True):
+        ts = np.sort(rng.uniform(0, 1, 6))
+        cut += [(s + (e - s) * ts[i], s + (e - s) * ts[i + 1]) for i in range(0, 6, 2)]
+    starts = np.array([a for a, _ in cut])
+    ends = np.array([b for _, b in cut])
+    line_map = LineMap(starts, ends, np.array(["wall"] * len(cut)))
+    p, phi = line_from_endpoints(starts, ends)
+    want = observe.collinear_extents(line_map, p, phi, 1.2, 0.15, math.radians(5.0))
+    d = ends - starts
+    length = np.linalg.norm(d, axis=1)
+    unit = d / length[:, None]
+    lo, hi = observe._collinear_growth(phi, p, 0.5 * (starts + ends), starts, ends, unit, length,
+                                       0.15, math.radians(5.0), 1.2)
+    assert np.allclose(hi - lo, want[2], rtol=0, atol=1e-9)
+    assert np.allclose(starts + lo[:, None] * unit, want[0], rtol=0, atol=1e-9)
