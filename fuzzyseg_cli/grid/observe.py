@@ -20,8 +20,13 @@ sparse: only cells inside some segment's distance band.
 
 **Band index.** For every map segment, the cells that see it, sorted by distance to its
 line: an observation at range ρ only touches the contiguous run of entries with distance
-in ρ + support(tρ'). Built once per map and sensor kind (materials: the laser sees and is
-blocked by ``wall``, is blocked by ``dark`` and passes ``glass``; sonar sees everything).
+in ρ + support(tρ'). The entries are kept per block of ``BLOCK`` × ``BLOCK`` cells and, in a
+block, per segment (ascending) and by distance, so that a query reads only the blocks of
+the active window and, in each, the distance run of each segment seen there: the cost
+follows the window, not the grid or the map. Per cell the segments still come in ascending
+order, so the union is the one a scan of every segment gives. Built once per map and sensor
+kind (materials: the laser sees and is blocked by ``wall``, is blocked by ``dark`` and
+passes ``glass``; sonar sees everything).
 """
 
 from __future__ import annotations
@@ -31,7 +36,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy import ndimage
 
 from ..config import GridConfig
 from ..geometry import line_from_endpoints
@@ -43,16 +47,29 @@ LASER_TARGETS = ("wall",)
 LASER_OCCLUDERS = ("wall", "dark")
 
 
+VISIBILITY_BRUTE_MAX = 256  # segments: more are swept with buckets (same pairs, see the test)
+VISIBILITY_BUCKET_SEGMENTS = 16  # -, segments per bucket of the visibility sweep, on average
+COLLINEAR_EXACT_MAX = 20_000  # segments: more take the compiled collinear growth
+BLOCK = 8  # cells, side of the band index's square blocks (measured: 8 beats 4 and 16)
+
+
 @dataclass
 class BandIndex:
-    """Per map segment ``j``: entries ``off[j]:off[j+1]`` sorted by ``dist`` (unsigned, m).
+    """Band entries grouped by block of ``BLOCK`` × ``BLOCK`` cells, then by map segment.
 
+    ``blocks`` (3,) int: block side [cells], block rows, block columns. Block ``b``
+    (row-major) holds the pairs ``block_beg[b]:block_beg[b+1]``; pair ``p`` is map segment
+    ``pair_seg[p]`` (ascending within a block) with the entries ``pair_beg[p]:pair_beg[p+1]``,
+    sorted by ``dist`` (unsigned distance of the cell centre to the segment's line, m).
     ``cell`` int32 flat cell index (row·cols + col); ``side`` int8 +1 if the cell lies on the
     side the normal φ_j points to (then ψ_j = φ_j + π), −1 otherwise (ψ_j = φ_j).
     Segment arrays: ``phi`` (S,), ``start``, ``unit`` (S, 2), ``length`` (S,).
     """
 
-    off: np.ndarray
+    blocks: np.ndarray
+    block_beg: np.ndarray
+    pair_seg: np.ndarray
+    pair_beg: np.ndarray
     cell: np.ndarray
     dist: np.ndarray
     side: np.ndarray
@@ -60,14 +77,35 @@ class BandIndex:
     start: np.ndarray
     unit: np.ndarray
     length: np.ndarray
-    bbox: np.ndarray  # (S, 4) int: rows r0..r1-1 and cols c0..c1-1 holding the band's cells
     rho_extra: np.ndarray  # (S, 4) map t_rho (zeros for a plain map)
     theta_extra: np.ndarray  # (S, 2) map heading core/support half-widths [rad]
 
     def arrays(self) -> tuple:
         """Every array, in the order the sensor-model kernel unpacks them."""
-        return (self.off, self.cell, self.dist, self.side, self.phi, self.start, self.unit,
-                self.length, self.bbox, self.rho_extra, self.theta_extra)
+        return (self.blocks, self.block_beg, self.pair_seg, self.pair_beg, self.cell,
+                self.dist, self.side, self.phi, self.start, self.unit, self.length,
+                self.rho_extra, self.theta_extra)
+
+
+def group_by_block(segs: np.ndarray, cells: np.ndarray, dist: np.ndarray, rows: int,
+                   cols: int, n_seg: int, block: int = BLOCK
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The block layout of (segment, cell, distance) entries: ``(order, blocks,
+    block_beg, pair_seg, pair_beg)``, ``order`` the permutation that sorts the entries by
+    block, segment and distance (stable: equal distances keep their order)."""
+    b_rows, b_cols = -(-rows // block), -(-cols // block)
+    blk = (cells // cols // block).astype(np.int64) * b_cols + (cells % cols) // block
+    order = np.lexsort((dist, segs, blk))
+    key = blk[order] * max(n_seg, 1) + segs[order]
+    first = np.ones(len(key), bool)
+    first[1:] = key[1:] != key[:-1]
+    starts = np.nonzero(first)[0]
+    pair_beg = np.append(starts, len(key)).astype(np.int64)
+    pair_seg = segs[order][starts].astype(np.int32)
+    block_beg = np.searchsorted(blk[order][starts], np.arange(b_rows * b_cols + 1)
+                                ).astype(np.int64)
+    return (order, np.array([block, b_rows, b_cols], np.int64), block_beg, pair_seg,
+            pair_beg)
 
 
 @dataclass
@@ -171,6 +209,332 @@ def _visibility(x0: float, y0: float, cs: float, rows: int, cols: int, starts: n
     return out_cell[:n], out_seg[:n], True
 
 
+@njit(cache=True)
+def _block_hidden(cx: float, cy: float, xa: float, ya: float, side: float, zbuf: np.ndarray,
+                  step: float) -> bool:
+    """Whether every bin ray from (cx, cy) towards the square [xa, xa+side]×[ya, ya+side]
+    (not holding the point) already hits something nearer than the square (with margins:
+    one bin each way, a relative 1e-9): nothing in it can be the first hit of any bin."""
+    dx = max(xa - cx, 0.0, cx - (xa + side))
+    dy = max(ya - cy, 0.0, cy - (ya + side))
+    dmin = math.sqrt(dx * dx + dy * dy)
+    if dmin <= 0.0:
+        return False
+    mid = math.atan2(ya + 0.5 * side - cy, xa + 0.5 * side - cx)
+    lo, hi = 0.0, 0.0
+    for corner in range(4):
+        px = xa + (side if corner % 2 else 0.0)
+        py = ya + (side if corner >= 2 else 0.0)
+        rel = wrap(math.atan2(py - cy, px - cx) - mid)
+        lo, hi = min(lo, rel), max(hi, rel)
+    nbins = len(zbuf)
+    b0 = int(math.ceil((mid + lo + math.pi) / step - 0.5)) - 1
+    b1 = int(math.floor((mid + hi + math.pi) / step - 0.5)) + 1
+    for bb in range(b0, b1 + 1):
+        if zbuf[bb % nbins] * (1.0 + 1e-9) + 1e-9 >= dmin:
+            return False
+    return True
+
+
+@njit(cache=True)
+def _visibility_buckets(x0: float, y0: float, cs: float, rows: int, cols: int,
+                        starts: np.ndarray, ends: np.ndarray, occluder: np.ndarray,
+                        target: np.ndarray, max_range: float, nbins: int, cap: int,
+                        bucket: int) -> tuple[np.ndarray, np.ndarray, bool]:
+    """:func:`_visibility` with the segments bucketed by block of ``bucket`` cells (each in
+    every block its bounding box overlaps): a cell visits the blocks ring by ring around
+    its own and stops once the next ring lies beyond the range or beyond the farthest hit
+    of every bin, so a map of many segments costs what the segments near each cell cost.
+    Per bin the hit is the nearest, ties to the lower segment index, as in the plain
+    sweep (which visits segments in index order and keeps the first of equal hits). The
+    output grows past ``cap`` as needed (the flag is always True)."""
+    n_seg = len(starts)
+    b_rows, b_cols = (rows + bucket - 1) // bucket, (cols + bucket - 1) // bucket
+    use = np.zeros(n_seg, np.bool_)
+    lo_r = np.zeros(n_seg, np.int64)
+    hi_r = np.zeros(n_seg, np.int64)
+    lo_c = np.zeros(n_seg, np.int64)
+    hi_c = np.zeros(n_seg, np.int64)
+    count = np.zeros(b_rows * b_cols + 1, np.int64)
+    side = bucket * cs
+    for k in range(n_seg):
+        use[k] = occluder[k] or target[k]
+        if not use[k]:
+            continue
+        xa, xb = min(starts[k, 0], ends[k, 0]), max(starts[k, 0], ends[k, 0])
+        ya, yb = min(starts[k, 1], ends[k, 1]), max(starts[k, 1], ends[k, 1])
+        lo_c[k] = min(max(int(math.floor((xa - x0) / side)), 0), b_cols - 1)
+        hi_c[k] = min(max(int(math.floor((xb - x0) / side)), 0), b_cols - 1)
+        lo_r[k] = min(max(int(math.floor((ya - y0) / side)), 0), b_rows - 1)
+        hi_r[k] = min(max(int(math.floor((yb - y0) / side)), 0), b_rows - 1)
+        for br in range(lo_r[k], hi_r[k] + 1):
+            for bc in range(lo_c[k], hi_c[k] + 1):
+                count[br * b_cols + bc + 1] += 1
+    for b in range(b_rows * b_cols):
+        count[b + 1] += count[b]
+    fill = count[:-1].copy()
+    members = np.empty(count[-1], np.int32)
+    for k in range(n_seg):
+        if not use[k]:
+            continue
+        for br in range(lo_r[k], hi_r[k] + 1):
+            for bc in range(lo_c[k], hi_c[k] + 1):
+                b = br * b_cols + bc
+                members[fill[b]] = k
+                fill[b] += 1
+    out_cell = np.empty(max(cap, 16), np.int32)
+    out_seg = np.empty(max(cap, 16), np.int32)
+    n = 0
+    zbuf = np.empty(nbins)
+    zk = np.empty(nbins, np.int64)
+    owner = np.empty(nbins, np.int32)
+    seen = np.zeros(n_seg, np.bool_)
+    done = np.full(n_seg, -1, np.int64)
+    step = 2.0 * math.pi / nbins
+    cosb = np.empty(nbins)
+    sinb = np.empty(nbins)
+    for b in range(nbins):
+        cosb[b] = math.cos(-math.pi + (b + 0.5) * step)
+        sinb[b] = math.sin(-math.pi + (b + 0.5) * step)
+    max_ring = max(b_rows, b_cols)
+    for r in range(rows):
+        cy = y0 + (r + 0.5) * cs
+        for c in range(cols):
+            cx = x0 + (c + 0.5) * cs
+            cell_id = r * cols + c
+            zbuf[:] = np.inf
+            zk[:] = n_seg
+            owner[:] = -1
+            br0, bc0 = r // bucket, c // bucket
+            zlim2 = np.inf
+            for ring in range(max_ring + 1):
+                # every segment not yet visited lies outside the square of the rings so
+                # far: at least ``bound`` from the cell centre (a side at the grid's edge
+                # does not count: segments beyond it are listed in the edge blocks)
+                if ring >= 1:
+                    bound = np.inf
+                    if bc0 - ring + 1 > 0:
+                        bound = min(bound, cx - (x0 + (bc0 - ring + 1) * side))
+                    if bc0 + ring < b_cols:
+                        bound = min(bound, x0 + (bc0 + ring) * side - cx)
+                    if br0 - ring + 1 > 0:
+                        bound = min(bound, cy - (y0 + (br0 - ring + 1) * side))
+                    if br0 + ring < b_rows:
+                        bound = min(bound, y0 + (br0 + ring) * side - cy)
+                    if bound > max_range * (1.0 + 1e-9) + 1e-9:
+                        break
+                    zmax = 0.0
+                    for b in range(nbins):
+                        if zbuf[b] > zmax:
+                            zmax = zbuf[b]
+                    zlim = zmax * (1.0 + 1e-9) + 1e-9
+                    if bound > zlim:
+                        break
+                    zlim2 = zlim * zlim  # a segment farther than every bin's hit is hidden
+                for br in range(br0 - ring, br0 + ring + 1):
+                    if br < 0 or br >= b_rows:
+                        continue
+                    edge = br == br0 - ring or br == br0 + ring
+                    bc_step = 1 if edge else 2 * ring
+                    for bc in range(bc0 - ring, bc0 + ring + 1, max(bc_step, 1)):
+                        if bc < 0 or bc >= b_cols:
+                            continue
+                        blk = br * b_cols + bc
+                        if count[blk + 1] == count[blk]:
+                            continue
+                        # (checked only while some bin is open: else the ring bound
+                        # above prunes as well, for less)
+                        if (ring >= 1 and zlim2 == np.inf and count[blk + 1] - count[blk] > 32
+                                and 0 < br < b_rows - 1 and 0 < bc < b_cols - 1
+                                and _block_hidden(cx, cy, x0 + bc * side, y0 + br * side,
+                                                  side, zbuf, step)):
+                            continue  # every bin towards this block hits nearer
+                        for m in range(count[blk], count[blk + 1]):
+                            k = members[m]
+                            if done[k] == cell_id:
+                                continue
+                            done[k] = cell_id
+                            ax, ay = starts[k, 0] - cx, starts[k, 1] - cy
+                            ex, ey = ends[k, 0] - starts[k, 0], ends[k, 1] - starts[k, 1]
+                            ll = ex * ex + ey * ey
+                            u = 0.0 if ll <= 0 else min(max(-(ax * ex + ay * ey) / ll, 0.0), 1.0)
+                            qx, qy = ax + u * ex, ay + u * ey
+                            if qx * qx + qy * qy > max_range * max_range:
+                                continue
+                            if qx * qx + qy * qy > zlim2:
+                                continue
+                            a0 = math.atan2(ay, ax)
+                            a1 = math.atan2(ay + ey, ax + ex)
+                            span = wrap(a1 - a0)
+                            lo = a0 if span >= 0 else a1
+                            width = abs(span)
+                            b0 = int(math.ceil((lo + math.pi) / step - 0.5))
+                            b1 = int(math.floor((lo + width + math.pi) / step - 0.5))
+                            num = ax * ey - ay * ex
+                            tk = target[k]
+                            for bb in range(b0, b1 + 1):
+                                b = bb % nbins
+                                den = cosb[b] * ey - sinb[b] * ex
+                                if abs(den) < 1e-12:
+                                    continue
+                                t = num / den
+                                if t <= 0 or t > zbuf[b] or (t == zbuf[b] and k > zk[b]):
+                                    continue
+                                zbuf[b] = t
+                                zk[b] = k
+                                owner[b] = k if (tk and t <= max_range) else -2
+            for b in range(nbins):
+                k = owner[b]
+                if k >= 0 and not seen[k]:
+                    seen[k] = True
+                    if n >= len(out_cell):  # grow (a dense map sees many per cell)
+                        grown_c = np.empty(2 * len(out_cell), np.int32)
+                        grown_s = np.empty(2 * len(out_cell), np.int32)
+                        grown_c[:n] = out_cell[:n]
+                        grown_s[:n] = out_seg[:n]
+                        out_cell, out_seg = grown_c, grown_s
+                    out_cell[n] = cell_id
+                    out_seg[n] = k
+                    n += 1
+            for b in range(nbins):
+                if owner[b] >= 0:
+                    seen[owner[b]] = False
+    return out_cell[:n], out_seg[:n], True
+
+
+@njit(cache=True)
+def _collinear_candidates(phi: np.ndarray, p: np.ndarray, mid: np.ndarray, starts: np.ndarray,
+                          ends: np.ndarray, unit: np.ndarray, length: np.ndarray,
+                          offset: float, angle: float, gap: float
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """Per segment ``j``, a superset (ascending) of its collinear segments: within
+    ``angle`` [rad] (mod π), midpoint within ``offset`` [m] of line ``j``, each threshold a
+    little looser than the exact test; none when no such segment lies within ``gap`` [m]
+    (looser too) of ``j``'s extent, even through others (then the extent cannot grow).
+    CSR ``(beg (S+1,), index)``. Segments are bucketed by direction, so only those of the
+    neighbouring buckets are compared. (All of them, not only the reachable ones, go to
+    the exact test: its matrix products round alike only on the same rows.)"""
+    n = len(phi)
+    slack_a, slack_o, slack_g = angle * 1e-6 + 1e-9, offset * 1e-6 + 1e-9, gap * 1e-6 + 1e-9
+    nb = max(1, min(4096, int(math.pi / max(angle + slack_a, 1e-9))))
+    width = math.pi / nb
+    cos2 = math.cos(2.0 * min(angle + slack_a, 0.5 * math.pi))
+    c2 = np.empty(n)
+    s2 = np.empty(n)
+    key = np.empty(n, np.int64)
+    for k in range(n):
+        key[k] = min(int((phi[k] % math.pi) / width), nb - 1)
+        c2[k], s2[k] = math.cos(2.0 * phi[k]), math.sin(2.0 * phi[k])
+    order = np.argsort(key, kind="mergesort")
+    beg_b = np.zeros(nb + 1, np.int64)
+    for k in range(n):
+        beg_b[key[k] + 1] += 1
+    for b in range(nb):
+        beg_b[b + 1] += beg_b[b]
+    counts = np.zeros(n + 1, np.int64)
+    out = np.empty(max(n, 16), np.int32)
+    cand = np.empty(n, np.int32)
+    k_lo = np.empty(n)
+    k_hi = np.empty(n)
+    for j in range(n):
+        cj, sj = math.cos(phi[j]), math.sin(phi[j])
+        m = 0
+        for db in range(3 if nb > 2 else nb):
+            b = (key[j] - 1 + db) % nb if nb > 2 else db
+            for t in range(beg_b[b], beg_b[b + 1]):
+                k = order[t]
+                if k == j:
+                    continue
+                # |Δφ mod π| < angle  ⇔  cos 2Δφ > cos 2·angle
+                if c2[k] * c2[j] + s2[k] * s2[j] <= cos2 - 1e-9:
+                    continue
+                if abs(mid[k, 0] * cj + mid[k, 1] * sj - p[j]) >= offset + slack_o:
+                    continue
+                ta = (starts[k, 0] - starts[j, 0]) * unit[j, 0] + (starts[k, 1]
+                                                                    - starts[j, 1]) * unit[j, 1]
+                tb = (ends[k, 0] - starts[j, 0]) * unit[j, 0] + (ends[k, 1]
+                                                                 - starts[j, 1]) * unit[j, 1]
+                cand[m] = k
+                k_lo[m], k_hi[m] = min(ta, tb), max(ta, tb)
+                m += 1
+        # the exact growth starts only from a segment within gap of [0, length]
+        lo, hi = 0.0, length[j]
+        reach = False
+        for i in range(m):
+            if k_lo[i] <= hi + gap + slack_g and k_hi[i] >= lo - gap - slack_g:
+                reach = True
+                break
+        fill = counts[j]
+        for i in range(m if reach else 0):
+            if fill >= len(out):
+                grown = np.empty(2 * len(out), np.int32)
+                grown[:fill] = out[:fill]
+                out = grown
+            out[fill] = cand[i]
+            fill += 1
+        out[counts[j]:fill].sort()
+        counts[j + 1] = fill
+    return counts, out[:counts[n]]
+
+
+@njit(cache=True)
+def _collinear_growth(phi: np.ndarray, p: np.ndarray, mid: np.ndarray, starts: np.ndarray,
+                      ends: np.ndarray, unit: np.ndarray, length: np.ndarray, offset: float,
+                      angle: float, gap: float) -> tuple[np.ndarray, np.ndarray]:
+    """The extents ``(lo, hi)`` of :func:`collinear_extents` computed here in one pass, for
+    maps of more than ``COLLINEAR_EXACT_MAX`` segments: the same tests in plain arithmetic
+    (a product may round differently in the last bit from numpy's, at a threshold only)."""
+    n = len(phi)
+    nb = max(1, min(4096, int(math.pi / max(angle, 1e-9))))
+    width = math.pi / nb
+    cos2 = math.cos(2.0 * min(angle, 0.5 * math.pi))
+    c2 = np.empty(n)
+    s2 = np.empty(n)
+    key = np.empty(n, np.int64)
+    for k in range(n):
+        key[k] = min(int((phi[k] % math.pi) / width), nb - 1)
+        c2[k], s2[k] = math.cos(2.0 * phi[k]), math.sin(2.0 * phi[k])
+    order = np.argsort(key, kind="mergesort")
+    beg_b = np.zeros(nb + 1, np.int64)
+    for k in range(n):
+        beg_b[key[k] + 1] += 1
+    for b in range(nb):
+        beg_b[b + 1] += beg_b[b]
+    lo_out = np.zeros(n)
+    hi_out = length.copy()
+    k_lo = np.empty(n)
+    k_hi = np.empty(n)
+    for j in range(n):
+        cj, sj = math.cos(phi[j]), math.sin(phi[j])
+        m = 0
+        for db in range(3 if nb > 2 else nb):
+            b = (key[j] - 1 + db) % nb if nb > 2 else db
+            for t in range(beg_b[b], beg_b[b + 1]):
+                k = order[t]
+                if k == j or c2[k] * c2[j] + s2[k] * s2[j] <= cos2:
+                    continue
+                if abs(mid[k, 0] * cj + mid[k, 1] * sj - p[j]) >= offset:
+                    continue
+                ta = ((starts[k, 0] - starts[j, 0]) * unit[j, 0]
+                      + (starts[k, 1] - starts[j, 1]) * unit[j, 1])
+                tb = ((ends[k, 0] - starts[j, 0]) * unit[j, 0]
+                      + (ends[k, 1] - starts[j, 1]) * unit[j, 1])
+                k_lo[m], k_hi[m] = min(ta, tb), max(ta, tb)
+                m += 1
+        lo, hi = 0.0, length[j]
+        changed = True
+        while changed:
+            changed = False
+            for i in range(m):
+                if k_lo[i] <= hi + gap and k_hi[i] >= lo - gap:
+                    if k_lo[i] < lo:
+                        lo, changed = k_lo[i], True
+                    if k_hi[i] > hi:
+                        hi, changed = k_hi[i], True
+        lo_out[j], hi_out[j] = lo, hi
+    return lo_out, hi_out
+
+
 def collinear_extents(line_map: LineMap, p: np.ndarray, phi: np.ndarray, gap: float,
                       offset: float, angle: float
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -188,15 +552,27 @@ def collinear_extents(line_map: LineMap, p: np.ndarray, phi: np.ndarray, gap: fl
     start = np.array(line_map.starts, dtype=float)
     lo, hi = np.zeros(n), length.copy()
     mid = 0.5 * (line_map.starts + line_map.ends)
+    if n > COLLINEAR_EXACT_MAX:
+        lo, hi = _collinear_growth(np.asarray(phi, float), np.asarray(p, float), mid,
+                                   np.asarray(line_map.starts, float),
+                                   np.asarray(line_map.ends, float), unit, length, offset,
+                                   angle, gap)
+        return start + lo[:, None] * unit, unit, hi - lo
+    # a superset of each segment's collinear ones (looser thresholds, plain arithmetic),
+    # then the exact test below on those only: a map of many segments is not n² numpy work
+    cand_beg, cands = _collinear_candidates(
+        np.asarray(phi, float), np.asarray(p, float), mid, np.asarray(line_map.starts, float),
+        np.asarray(line_map.ends, float), unit, length, offset, angle, gap)
     for j in range(n):
+        cand = cands[cand_beg[j]:cand_beg[j + 1]]
+        if len(cand) == 0:
+            continue
         # lines are undirected: the angle between them is taken modulo π; the offset is
         # that of each segment's midpoint from line j (not of the lines at the origin,
         # which a small angle difference far from the origin would inflate)
-        dphi = np.abs(np.angle(np.exp(2j * (phi - phi[j])))) / 2
-        off = np.abs(mid @ np.array([np.cos(phi[j]), np.sin(phi[j])]) - p[j])
-        same = (off < offset) & (dphi < angle)
-        same[j] = False
-        ks = np.nonzero(same)[0]
+        dphi = np.abs(np.angle(np.exp(2j * (phi[cand] - phi[j])))) / 2
+        off = np.abs(mid[cand] @ np.array([np.cos(phi[j]), np.sin(phi[j])]) - p[j])
+        ks = cand[(off < offset) & (dphi < angle)]
         if len(ks) == 0:
             continue
         ta = (line_map.starts[ks] - start[j]) @ unit[j]
@@ -214,40 +590,77 @@ def collinear_extents(line_map: LineMap, p: np.ndarray, phi: np.ndarray, gap: fl
     return start, unit, hi - lo
 
 
+@njit(cache=True)
+def _dilate_kernel(cells: np.ndarray, segs: np.ndarray, rows: int, cols: int, n_seg: int,
+                   r: int, disc: np.ndarray, cap: int
+                   ) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Per segment (ascending), its seeing cells grown by ``disc`` ((2r+1)², centred), in
+    row-major order; the flag is False when more than ``cap`` pairs result."""
+    order = np.argsort(segs, kind="mergesort")
+    out_c = np.empty(cap, np.int32)
+    out_s = np.empty(cap, np.int32)
+    n = 0
+    i = 0
+    m = len(order)
+    while i < m:
+        j = segs[order[i]]
+        e = i
+        ra, rb, ca, cb = rows, -1, cols, -1
+        while e < m and segs[order[e]] == j:
+            q = cells[order[e]]
+            qr, qc = q // cols, q % cols
+            ra, rb, ca, cb = min(ra, qr), max(rb, qr), min(ca, qc), max(cb, qc)
+            e += 1
+        ra, rb = max(0, ra - r), min(rows, rb + r + 1)
+        ca, cb = max(0, ca - r), min(cols, cb + r + 1)
+        h, w = rb - ra, cb - ca
+        mask = np.zeros((h, w), np.bool_)
+        for t in range(i, e):
+            q = cells[order[t]]
+            qr, qc = q // cols - ra, q % cols - ca
+            for dr in range(-r, r + 1):
+                rr = qr + dr
+                if rr < 0 or rr >= h:
+                    continue
+                for dc in range(-r, r + 1):
+                    cc = qc + dc
+                    if 0 <= cc < w and disc[dr + r, dc + r]:
+                        mask[rr, cc] = True
+        for rr in range(h):
+            for cc in range(w):
+                if mask[rr, cc]:
+                    if n >= cap:
+                        return out_c[:n], out_s[:n], False
+                    out_c[n] = (rr + ra) * cols + cc + ca
+                    out_s[n] = j
+                    n += 1
+        i = e
+    return out_c[:n], out_s[:n], True
+
+
 def _dilate_visibility(cells: np.ndarray, segs: np.ndarray, rows: int, cols: int, n_seg: int,
                        radius_cells: float) -> tuple[np.ndarray, np.ndarray]:
     """Grow each segment's set of seeing cells by a disc of ``radius_cells``: a segment seen
-    from a cell centre is seen by a sensor anywhere near it (conservative visibility)."""
+    from a cell centre is seen by a sensor anywhere near it (conservative visibility).
+    Pairs grouped by segment (ascending), each segment's cells in row-major order."""
     r = int(math.floor(radius_cells))
-    if r < 1:
+    if r < 1 or len(cells) == 0:
         return cells, segs
     yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
     disc = xx * xx + yy * yy <= radius_cells * radius_cells
-    out_c, out_s = [], []
-    order = np.argsort(segs, kind="stable")
-    bounds = np.searchsorted(segs[order], np.arange(n_seg + 1))
-    for j in range(n_seg):
-        mine = cells[order[bounds[j]:bounds[j + 1]]]
-        if len(mine) == 0:
-            continue
-        rr, cc = mine // cols, mine % cols
-        # dilate inside the segment's bounding box grown by the radius only
-        ra, rb = max(0, rr.min() - r), min(rows, rr.max() + r + 1)
-        ca, cb = max(0, cc.min() - r), min(cols, cc.max() + r + 1)
-        mask = np.zeros((rb - ra, cb - ca), bool)
-        mask[rr - ra, cc - ca] = True
-        gr, gc = np.nonzero(ndimage.binary_dilation(mask, structure=disc))
-        idx = ((gr + ra) * cols + (gc + ca)).astype(np.int32)
-        out_c.append(idx)
-        out_s.append(np.full(len(idx), j, np.int32))
-    if not out_c:
-        return cells, segs
-    return np.concatenate(out_c), np.concatenate(out_s)
+    cap = 8 * len(cells) + 1024  # doubled (and the work redone) when it does not hold
+    while True:
+        out_c, out_s, complete = _dilate_kernel(cells.astype(np.int64), segs.astype(np.int64),
+                                                rows, cols, n_seg, r, disc, cap)
+        if complete:
+            return out_c, out_s
+        cap *= 2
 
 
 def build_band_index(grid: PossibilityGrid, line_map: LineMap, config: GridConfig,
-                     kind: str, max_range: float) -> BandIndex:
-    """The band index of ``line_map`` for ``kind`` ``"laser"`` or ``"sonar"`` (frame ``map``)."""
+                     kind: str, max_range: float, block: int = BLOCK) -> BandIndex:
+    """The band index of ``line_map`` for ``kind`` ``"laser"`` or ``"sonar"`` (frame ``map``),
+    in blocks of ``block`` cells (one block as large as the grid: a scan of every segment)."""
     mats = line_map.materials
     if kind == "laser":
         target = np.isin(mats, LASER_TARGETS)
@@ -258,10 +671,16 @@ def build_band_index(grid: PossibilityGrid, line_map: LineMap, config: GridConfi
     rows, cols = grid.shape
     cap = rows * cols * 16 + 1024
     while True:
-        cells, segs, complete = _visibility(
-            grid.origin[0], grid.origin[1], grid.cell_size, rows, cols, line_map.starts,
-            line_map.ends, occluder, target, float(max_range + config.range_slack),
-            int(config.visibility_bins), cap)
+        args = (grid.origin[0], grid.origin[1], grid.cell_size, rows, cols, line_map.starts,
+                line_map.ends, occluder, target, float(max_range + config.range_slack),
+                int(config.visibility_bins), cap)
+        n_use = np.count_nonzero(occluder | target)
+        if n_use > VISIBILITY_BRUTE_MAX:
+            # buckets of ~VISIBILITY_BUCKET_SEGMENTS segments (2 to 32 cells a side)
+            side = math.sqrt(VISIBILITY_BUCKET_SEGMENTS * rows * cols / n_use)
+            cells, segs, complete = _visibility_buckets(*args, int(min(max(side, 2), 32)))
+        else:
+            cells, segs, complete = _visibility(*args)
         if complete:
             break
         cap *= 2
@@ -273,9 +692,9 @@ def build_band_index(grid: PossibilityGrid, line_map: LineMap, config: GridConfi
     cy = ys[cells // cols]
     signed = cx * np.cos(phi[segs]) + cy * np.sin(phi[segs]) - p[segs]
     dist = np.abs(signed)
-    order = np.lexsort((dist, segs))
-    segs, cells, dist, signed = segs[order], cells[order], dist[order], signed[order]
-    off = np.searchsorted(segs, np.arange(len(mats) + 1)).astype(np.int64)
+    order, blocks, block_beg, pair_seg, pair_beg = group_by_block(
+        segs, cells, dist, rows, cols, len(mats), block)
+    cells, dist, signed = cells[order], dist[order], signed[order]
     start, unit, length = collinear_extents(line_map, p, phi, config.collinear_gap,
                                             config.collinear_offset,
                                             math.radians(config.collinear_angle_deg))
@@ -285,104 +704,124 @@ def build_band_index(grid: PossibilityGrid, line_map: LineMap, config: GridConfi
     else:
         rho_extra = np.zeros((len(mats), 4))
         theta_extra = np.zeros((len(mats), 2))
-    bbox = np.zeros((len(mats), 4), np.int64)
-    rr, cc = cells // cols, cells % cols
-    for j in range(len(mats)):
-        if off[j + 1] > off[j]:
-            sl = slice(off[j], off[j + 1])
-            bbox[j] = rr[sl].min(), rr[sl].max() + 1, cc[sl].min(), cc[sl].max() + 1
-    return BandIndex(off, cells.astype(np.int32), dist.astype(np.float32),
-                     np.where(signed > 0, 1, -1).astype(np.int8), phi,
-                     start, unit, length, bbox, rho_extra,
-                     theta_extra)
+    return BandIndex(blocks, block_beg, pair_seg, pair_beg, cells.astype(np.int32),
+                     dist.astype(np.float32), np.where(signed > 0, 1, -1).astype(np.int8),
+                     phi, start, unit, length, rho_extra, theta_extra)
 
 
 @njit(cache=True)
 def _sensor_model(band, geom, obs, window, mass, scratch, two):  # noqa: ANN001, ANN202
-    """Fill the scratch arrays with the union over map segments; returns the touched count.
+    """The union over map segments in ``window``, as compact arrays of the touched cells:
+    ``(cells, height, heading, core, support, low, height2, heading2, core2, support2)``;
+    the scratch arrays are left zero again.
 
     Tuples, unpacked here: ``band`` (the :class:`BandIndex` arrays, :meth:`BandIndex.arrays`),
     ``geom`` (x0, y0 [m], cell size [m], cols), ``obs`` (the observed line ρ [m], θ [rad],
     tρ (4,), heading core and support [rad], end points (2, 2), extent margin [m]),
     ``window`` (r0, r1, c0, c1), ``mass`` (sub-cell offsets x, y (cells,), spread),
-    ``scratch`` (heights, centres, cores, supports, lows, touched cells, and the second
-    hypothesis' heights, centres, cores, supports); ``two``: keep a second hypothesis.
+    ``scratch`` ((9, cells) float32: heights, centres, cores, supports, lows and the second
+    hypothesis' heights, centres, cores, supports; touched cells); ``two``: keep a second
+    hypothesis. Only the blocks the window overlaps are read; a cell lies in one block, where its
+    segments come in ascending order, as in a scan of every segment.
     """
-    off, cell, dist, side, phi, start, unit, length, bbox, rho_extra, theta_extra = band
+    (blocks, block_beg, pair_seg, pair_beg, cell, dist, side, phi, start, unit, length,
+     rho_extra, theta_extra) = band
     x0, y0, cs, cols = geom
     rho_o, theta_o, tr, k_th, s_th, ends_b, margin = obs
     r0, r1, c0, c1 = window
     off_x, off_y, spread = mass
-    s_h, s_c, s_k, s_s, s_low, touched, s_h2, s_c2, s_k2, s_s2 = scratch
+    sc, touched = scratch
+    s_h, s_c, s_k, s_s, s_low = sc[0], sc[1], sc[2], sc[3], sc[4]
+    s_h2, s_c2, s_k2, s_s2 = sc[5], sc[6], sc[7], sc[8]
     n = 0
     half = 0.5 * cs
-    for j in range(len(off) - 1):
-        lo_i, hi_i = off[j], off[j + 1]
-        if hi_i <= lo_i:
-            continue
-        if bbox[j, 0] >= r1 or bbox[j, 1] <= r0 or bbox[j, 2] >= c1 or bbox[j, 3] <= c0:
-            continue  # no cell of this band lies in the window
-        reach = half * (abs(math.cos(phi[j])) + abs(math.sin(phi[j])))  # centre to corner
-        grow = spread * reach  # the robot may be anywhere near its cell's mass
-        ta = tr[0] + rho_extra[j, 0] - grow
-        td = tr[3] + rho_extra[j, 3] + grow
-        tb = tr[1] + rho_extra[j, 1] - grow
-        tc = tr[2] + rho_extra[j, 2] + grow
-        band = dist[lo_i:hi_i]  # distances of cell centres: search a cell's reach wider
-        i0 = lo_i + np.searchsorted(band, rho_o + ta - reach)
-        i1 = lo_i + np.searchsorted(band, rho_o + td + reach, side="right")
-        kj = k_th + theta_extra[j, 0]
-        sj = s_th + theta_extra[j, 1]
-        for i in range(i0, i1):
-            q = cell[i]
-            qr = q // cols
-            qc = q - qr * cols
-            if qr < r0 or qr >= r1 or qc < c0 or qc >= c1:
-                continue
-            # distance from the cell's mass (its sub-cell position), not its centre
-            mx, my = off_x[q] * cs, off_y[q] * cs
-            d_mass = abs(side[i] * dist[i] + mx * math.cos(phi[j]) + my * math.sin(phi[j]))
-            e = d_mass - rho_o
-            if e < tb:
-                mu = (e - ta) / max(tb - ta, 1e-12)
-            elif e > tc:
-                mu = (td - e) / max(td - tc, 1e-12)
-            else:
-                mu = 1.0
-            if mu <= 0.0:
-                continue
-            psi = phi[j] + math.pi if side[i] > 0 else phi[j]
-            th = wrap(psi - theta_o)
-            x = x0 + (q % cols + 0.5) * cs + mx
-            y = y0 + (q // cols + 0.5) * cs + my
-            ct, st = math.cos(th), math.sin(th)
-            ok = True
-            for m in range(2):
-                px = x + ct * ends_b[m, 0] - st * ends_b[m, 1] - start[j, 0]
-                py = y + st * ends_b[m, 0] + ct * ends_b[m, 1] - start[j, 1]
-                t = px * unit[j, 0] + py * unit[j, 1]
-                if t < -margin or t > length[j] + margin:
-                    ok = False
-                    break
-            if not ok:
-                continue
-            if s_h[q] <= 0.0:
-                touched[n] = q
-                n += 1
-                s_h[q], s_c[q], s_k[q], s_s[q] = mu, th, kj, sj
-            elif two:
-                a = insert2(s_h[q], s_c[q], s_k[q], s_s[q], s_h2[q], s_c2[q], s_k2[q], s_s2[q],
-                            mu, th, kj, sj, 0.0)
-                s_h[q], s_c[q], s_k[q], s_s[q] = a[0], a[1], a[2], a[3]
-                s_h2[q], s_c2[q], s_k2[q], s_s2[q] = a[4], a[5], a[6], a[7]
-                if a[8] > s_low[q]:
-                    s_low[q] = a[8]
-            else:
-                h, c, k, s, dropped = trap_union(s_h[q], s_c[q], s_k[q], s_s[q], mu, th, kj, sj)
-                s_h[q], s_c[q], s_k[q], s_s[q] = h, c, k, s
-                if dropped > s_low[q]:
-                    s_low[q] = dropped
-    return n
+    bs, b_rows, b_cols = blocks[0], blocks[1], blocks[2]
+    br1 = min((r1 - 1) // bs + 1, b_rows) if r1 > r0 else 0
+    bc1 = min((c1 - 1) // bs + 1, b_cols) if c1 > c0 else 0
+    for br in range(max(r0, 0) // bs, br1):
+        for bc in range(max(c0, 0) // bs, bc1):
+            b = br * b_cols + bc
+            for p in range(block_beg[b], block_beg[b + 1]):
+                j = pair_seg[p]
+                lo_i, hi_i = pair_beg[p], pair_beg[p + 1]
+                reach = half * (abs(math.cos(phi[j])) + abs(math.sin(phi[j])))  # centre to corner
+                grow = spread * reach  # the robot may be anywhere near its cell's mass
+                ta = tr[0] + rho_extra[j, 0] - grow
+                td = tr[3] + rho_extra[j, 3] + grow
+                tb = tr[1] + rho_extra[j, 1] - grow
+                tc = tr[2] + rho_extra[j, 2] + grow
+                dband = dist[lo_i:hi_i]  # distances of cell centres: a cell's reach wider
+                i0 = lo_i + np.searchsorted(dband, rho_o + ta - reach)
+                i1 = lo_i + np.searchsorted(dband, rho_o + td + reach, side="right")
+                kj = k_th + theta_extra[j, 0]
+                sj = s_th + theta_extra[j, 1]
+                cphi, sphi = math.cos(phi[j]), math.sin(phi[j])
+                # the induced heading of either side of the line, and its cos and sin
+                th_p = wrap(phi[j] + math.pi - theta_o)
+                th_m = wrap(phi[j] - theta_o)
+                ct_p, st_p = math.cos(th_p), math.sin(th_p)
+                ct_m, st_m = math.cos(th_m), math.sin(th_m)
+                for i in range(i0, i1):
+                    q = cell[i]
+                    qr = q // cols
+                    qc = q - qr * cols
+                    if qr < r0 or qr >= r1 or qc < c0 or qc >= c1:
+                        continue
+                    # distance from the cell's mass (its sub-cell position), not its centre
+                    mx, my = off_x[q] * cs, off_y[q] * cs
+                    d_mass = abs(side[i] * dist[i] + mx * cphi + my * sphi)
+                    e = d_mass - rho_o
+                    if e < tb:
+                        mu = (e - ta) / max(tb - ta, 1e-12)
+                    elif e > tc:
+                        mu = (td - e) / max(td - tc, 1e-12)
+                    else:
+                        mu = 1.0
+                    if mu <= 0.0:
+                        continue
+                    if side[i] > 0:
+                        th, ct, st = th_p, ct_p, st_p
+                    else:
+                        th, ct, st = th_m, ct_m, st_m
+                    x = x0 + (qc + 0.5) * cs + mx
+                    y = y0 + (qr + 0.5) * cs + my
+                    ok = True
+                    for m in range(2):
+                        px = x + ct * ends_b[m, 0] - st * ends_b[m, 1] - start[j, 0]
+                        py = y + st * ends_b[m, 0] + ct * ends_b[m, 1] - start[j, 1]
+                        t = px * unit[j, 0] + py * unit[j, 1]
+                        if t < -margin or t > length[j] + margin:
+                            ok = False
+                            break
+                    if not ok:
+                        continue
+                    if s_h[q] <= 0.0:
+                        touched[n] = q
+                        n += 1
+                        s_h[q], s_c[q], s_k[q], s_s[q] = mu, th, kj, sj
+                    elif two:
+                        a = insert2(s_h[q], s_c[q], s_k[q], s_s[q], s_h2[q], s_c2[q], s_k2[q],
+                                    s_s2[q], mu, th, kj, sj, 0.0)
+                        s_h[q], s_c[q], s_k[q], s_s[q] = a[0], a[1], a[2], a[3]
+                        s_h2[q], s_c2[q], s_k2[q], s_s2[q] = a[4], a[5], a[6], a[7]
+                        if a[8] > s_low[q]:
+                            s_low[q] = a[8]
+                    else:
+                        h, c, k, s, dropped = trap_union(s_h[q], s_c[q], s_k[q], s_s[q], mu,
+                                                         th, kj, sj)
+                        s_h[q], s_c[q], s_k[q], s_s[q] = h, c, k, s
+                        if dropped > s_low[q]:
+                            s_low[q] = dropped
+    cells = touched[:n].copy()
+    o = [np.empty(n, np.float32) for _ in range(9)]
+    for i in range(n):
+        q = cells[i]
+        o[0][i], o[1][i], o[2][i], o[3][i], o[4][i] = s_h[q], s_c[q], s_k[q], s_s[q], s_low[q]
+        o[5][i], o[6][i], o[7][i], o[8][i] = s_h2[q], s_c2[q], s_k2[q], s_s2[q]
+        s_h[q] = 0.0
+        s_h2[q] = 0.0
+        s_low[q] = 0.0
+    return cells, o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7], o[8]
 
 
 def observation_floor(length: float, config: GridConfig) -> float:
@@ -408,17 +847,12 @@ class Observer:
         self._ranges = {"laser": lr, "sonar": sr}
         self._grid, self._line_map = grid, line_map
         self._bands: dict[str, BandIndex] = {}
+        self._band_arrays: dict[str, tuple] = {}
         ncell = grid.height.size
-        self._h = np.zeros(ncell, np.float32)
-        self._c = np.zeros(ncell, np.float32)
-        self._k = np.zeros(ncell, np.float32)
-        self._s = np.zeros(ncell, np.float32)
-        self._low = np.zeros(ncell, np.float32)
         self._two = config.belief != "paper"
-        self._h2 = np.zeros(ncell, np.float32)
-        self._c2 = np.zeros(ncell, np.float32)
-        self._k2 = np.zeros(ncell, np.float32)
-        self._s2 = np.zeros(ncell, np.float32)
+        # per cell, reset after every call: height, centre, core, support, low, and the
+        # second hypothesis' height, centre, core, support
+        self._scratch = np.zeros((9, ncell), np.float32)
         self._zero_offsets = np.zeros(ncell, np.float32)
         self._touched = np.zeros(ncell, np.int32)
 
@@ -430,6 +864,7 @@ class Observer:
 
             self._bands[kind] = cached_band_index(self._grid, self._line_map, self.config, kind,
                                                   self._ranges[kind])
+            self._band_arrays[kind] = self._bands[kind].arrays()
         return self._bands[kind]
 
     def model(self, segs: FuzzySegments, i: int,
@@ -440,38 +875,33 @@ class Observer:
         are taken from each cell's mass position (its sub-cell offset) instead of its centre."""
         r0, r1, c0, c1 = window if window is not None else (0, self.shape[0], 0, self.shape[1])
         if grid is not None:
-            off_x, off_y = grid.offset_x, grid.offset_y
+            off_x, off_y = grid.offset_x.reshape(-1), grid.offset_y.reshape(-1)
         else:
             off_x = off_y = self._zero_offsets
         cfg = self.config
-        band = self.band("sonar" if int(segs.source[i]) == Sensor.SONAR else "laser")
-        t = np.asarray(segs.t_rho[i], float)
+        sonar = int(segs.source[i]) == Sensor.SONAR
+        kind = "sonar" if sonar else "laser"
+        if kind not in self._band_arrays:
+            self.band(kind)
+        t = segs.t_rho[i].tolist()
         v1 = max(0.5 * (t[2] - t[1]), cfg.rho_core_min)
         v0 = max(0.5 * (t[3] - t[0]), cfg.rho_support_min, v1)
         tr = np.array([-v0, -v1, v1, v0])
-        tt = np.asarray(segs.t_theta[i], float)
+        tt = segs.t_theta[i].tolist()
         k_th = 0.5 * (tt[2] - tt[1]) + math.radians(cfg.heading_core_map_deg)
         s_th = max(0.5 * (tt[3] - tt[0]) + math.radians(cfg.heading_support_map_deg), k_th)
-        if int(segs.source[i]) == Sensor.SONAR:  # a sonar line's orientation is its weakest part
+        if sonar:  # a sonar line's orientation is its weakest part
             k_th += math.radians(cfg.sonar_heading_extra_deg)
             s_th += math.radians(cfg.sonar_heading_extra_deg)
-        ends_b = np.stack([segs.start[i], segs.end[i]]).astype(float)
+        ends_b = np.array([segs.start[i], segs.end[i]], float)
+        # as FuzzySegments.lengths computes it (same digits), for this row only
+        length = float(np.linalg.norm((segs.end[i] - segs.start[i])[None], axis=1)[0])
         geom = (float(self.origin[0]), float(self.origin[1]), float(self.cell_size),
                 int(self.shape[1]))
         obs = (float(segs.rho[i]), float(segs.theta[i]), tr, float(k_th), float(s_th), ends_b,
-               float(cfg.extent_margin + cfg.extent_margin_rel * segs.lengths[i]))
-        scratch = (self._h, self._c, self._k, self._s, self._low, self._touched,
-                   self._h2, self._c2, self._k2, self._s2)
-        n = _sensor_model(band.arrays(), geom, obs, (int(r0), int(r1), int(c0), int(c1)),
-                          (off_x.reshape(-1), off_y.reshape(-1), float(cfg.cell_spread)),
-                          scratch, self._two)
-        cells = self._touched[:n].copy()
-        out = SensorModel(cells, self._h[cells].copy(), self._c[cells].copy(),
-                          self._k[cells].copy(), self._s[cells].copy(),
-                          self._low[cells].copy(), observation_floor(float(segs.lengths[i]), cfg),
-                          self._h2[cells].copy(), self._c2[cells].copy(), self._k2[cells].copy(),
-                          self._s2[cells].copy())
-        self._h[cells] = 0.0
-        self._h2[cells] = 0.0
-        self._low[cells] = 0.0
-        return out
+               float(cfg.extent_margin + cfg.extent_margin_rel * length))
+        cells, h, c, k, s, low, h2, c2, k2, s2 = _sensor_model(
+            self._band_arrays[kind], geom, obs, (int(r0), int(r1), int(c0), int(c1)),
+            (off_x, off_y, float(cfg.cell_spread)), (self._scratch, self._touched), self._two)
+        return SensorModel(cells, h, c, k, s, low, observation_floor(length, cfg), h2, c2, k2,
+                           s2)
