@@ -1,8 +1,9 @@
 """Progress of a long command on stderr, from a background thread.
 
 Nothing is shown during the first moment of a command (until 0.8 s after the process
-started, at least 0.3 s; 0.7 s when the CLI runs inside a longer-lived process), so that an
-input refused at once stays one line on stderr. From then on:
+started, at least 0.3 s; 0.7 s when the CLI runs inside a longer-lived process, and in
+either case not before the process has used 0.7 s of CPU, unless 2.5 s have gone by), so
+that an input refused at once stays one line on stderr, even on a busy machine. From then on:
 
 * on a terminal, one line redrawn in place: the phase (``reading the log``, ``building the
   band index``...), or for a counted phase a bar, ``done/total`` and an ETA;
@@ -16,6 +17,7 @@ the thread is stopped and a terminal's line is cleared before any error is print
 
 from __future__ import annotations
 
+import signal
 import sys
 import threading
 import time
@@ -24,6 +26,9 @@ from types import TracebackType
 FIRST = 0.7  # s after the reporter starts before anything is shown
 FIRST_SINCE_START = 0.8  # s: in a fresh process, the first line this long after it started
 FIRST_MIN = 0.3  # s: ... but never sooner than this after the reporter starts
+FIRST_CPU = 0.7  # s of the process's CPU before the first line (a fresh process counts its
+#                  start-up), so that on a loaded machine a refused input still stays one line
+FIRST_LATEST = 2.5  # s: the first line comes by then even if the process waits on I/O
 PHASE_LINE = 0.5  # s into a new phase before its line (off a terminal)
 TICK = 0.1  # s between the thread's looks at the state
 
@@ -64,6 +69,11 @@ class Progress:
         self.tty = sys.stderr.isatty()
         self.start = time.monotonic()
         self.first = first_delay() if first is None else first
+        # by default the silence also lasts until the process has done FIRST_CPU s of work
+        # (a machine shared with other jobs stretches the wall time of a quick refusal)
+        self._cpu_first = FIRST_CPU if first is None else 0.0
+        self._cpu0 = 0.0 if first is None and process_age() is not None and \
+            process_age() < 2.0 else time.process_time()
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._phase = phase
@@ -170,10 +180,21 @@ class Progress:
             sys.stderr.flush()
             self._drawn = False
 
+    def _silent(self, now: float) -> bool:
+        """Still in the first moment: before ``first``, or (by default) before the process
+        has used ``FIRST_CPU`` s of CPU, unless ``FIRST_LATEST`` s have gone by."""
+        waited = now - self.start
+        if waited < self.first:
+            return True
+        return (waited < FIRST_LATEST
+                and time.process_time() - self._cpu0 < self._cpu_first)
+
     def _watch(self) -> None:
+        if hasattr(signal, "pthread_sigmask"):  # signals go to the main thread, never here
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM, signal.SIGINT})
         while not self._stop.wait(TICK):
             now = time.monotonic()
-            if now - self.start < self.first:
+            if self._silent(now):
                 continue
             with self._lock:
                 if self._stop.is_set():
