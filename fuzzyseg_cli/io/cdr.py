@@ -9,8 +9,10 @@ checks it. Stamps are nanoseconds since the epoch.
 
 from __future__ import annotations
 
+import functools
 import math
 import struct
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -173,3 +175,123 @@ def pack_tf(stamps_ns: np.ndarray, poses: np.ndarray, parent: str, child: str) -
     body[:, 6] = np.cos(poses[:, 2] / 2.0)
     return pack_rows(n, CDR_LE + struct.pack("<I", 1), stamp_bytes(stamps_ns),
                      frame + kid + pad, body.astype("<f8").view(np.uint8))
+
+
+# Per-cycle results messages (/estimate, /localization, /localization/markers) as byte
+# templates: their layout is fixed per kind of message, so each is constant bytes with
+# slots for the stamp and the numbers (tests/io/test_cdr.py checks them against
+# `typestore.serialize_cdr`). The numbers are packed as the same Python floats the rosbags
+# path was given, so the bytes are identical.
+class Template:
+    """A CDR payload laid out once: constant bytes and named slots of fixed size."""
+
+    def __init__(self) -> None:
+        self.parts: list[bytes | str] = [CDR_LE]
+        self.pos = 0  # payload offset (after the encapsulation header)
+
+    def align(self, n: int) -> Template:
+        return self.raw(b"\x00" * (-self.pos % n))
+
+    def raw(self, data: bytes) -> Template:
+        if data:
+            if self.parts and isinstance(self.parts[-1], bytes):
+                self.parts[-1] += data
+            else:
+                self.parts.append(data)
+            self.pos += len(data)
+        return self
+
+    def pack(self, fmt: str, *values: object) -> Template:
+        size = struct.calcsize("<" + fmt.lstrip("0123456789")[0])
+        return self.align(size).raw(struct.pack("<" + fmt, *values))
+
+    def string(self, text: str) -> Template:
+        data = text.encode() + b"\x00"
+        return self.pack("I", len(data)).raw(data)
+
+    def slot(self, name: str, size: int, align: int) -> Template:
+        self.align(align)
+        self.parts.append(name)
+        self.pos += size
+        return self
+
+    def header(self, frame: str) -> Template:
+        return self.slot("stamp", 8, 4).string(frame)
+
+    def fill(self, values: dict[str, bytes]) -> bytes:
+        return b"".join(p if isinstance(p, bytes) else values[p] for p in self.parts)
+
+
+_STAMP = struct.Struct("<iI")
+_POSE_COV = struct.Struct("<43d")
+_STATE_HEAD = struct.Struct("<4d?")
+_BOXES = struct.Struct("<6d")
+
+
+def time_bytes(stamp_ns: int) -> bytes:
+    """builtin_interfaces/Time of a stamp [ns]: int32 sec, uint32 nanosec."""
+    return _STAMP.pack(*divmod(int(stamp_ns), 1_000_000_000))
+
+
+@functools.cache
+def pose_cov_template(frame: str) -> Template:
+    """``geometry_msgs/PoseWithCovarianceStamped``: stamp, then 7 + 36 float64."""
+    return Template().header(frame).slot("body", _POSE_COV.size, 8)
+
+
+def pack_pose_cov(stamp_ns: int, frame: str, x: float, y: float, yaw: float,
+                  covariance: Sequence[float]) -> bytes:
+    """A planar pose (x, y [m], yaw [rad]) with its 6x6 row-major covariance."""
+    body = _POSE_COV.pack(x, y, 0.0, 0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0),
+                          *covariance)
+    return pose_cov_template(frame).fill({"stamp": time_bytes(stamp_ns), "body": body})
+
+
+@functools.cache
+def state_template(frame: str) -> Template:
+    """``fuzzyseg_msgs/LocalizationState``: stamp, x, y, theta, reliability, converged,
+    box_x, box_y, box_theta."""
+    return (Template().header(frame).slot("head", _STATE_HEAD.size, 8)
+            .slot("boxes", _BOXES.size, 8))
+
+
+def pack_state(stamp_ns: int, frame: str, x: float, y: float, theta: float,
+               reliability: float, converged: bool, boxes: Sequence[float]) -> bytes:
+    return state_template(frame).fill({
+        "stamp": time_bytes(stamp_ns),
+        "head": _STATE_HEAD.pack(x, y, theta, reliability, converged),
+        "boxes": _BOXES.pack(*boxes)})
+
+
+def _marker(t: Template, frame: str, ns: str, kind: int, width: float,
+            rgba: tuple[float, float, float, float], n_points: int, slot: str) -> None:
+    """One ``visualization_msgs/Marker`` (id 0, ADD, identity pose, no colours, texture or
+    mesh) whose ``n_points`` points go into ``slot``."""
+    t.header(frame).string(ns).pack("3i", 0, kind, 0)
+    t.pack("7d", 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0).pack("3d", width, 0.0, 0.0)
+    t.pack("4f", *rgba).pack("iI", 0, 0).pack("?", False)
+    t.pack("I", n_points)
+    if n_points:
+        t.slot(slot, 24 * n_points, 8)
+    t.pack("I", 0)  # colors
+    t.string("")  # texture_resource
+    t.pack("iI", 0, 0).string("").string("").pack("I", 0)  # texture: header, format, data
+    t.pack("I", 0)  # uv_coordinates
+    t.string("").string("")  # text, mesh_resource
+    t.string("").pack("I", 0)  # mesh_file: filename, data
+    t.pack("?", False)  # mesh_use_embedded_materials
+
+
+@functools.cache
+def line_markers_template(frame: str, markers: tuple[tuple, ...]) -> Template:
+    """``visualization_msgs/MarkerArray`` of markers ``(ns, kind, width, rgba, n_points)``;
+    slots ``stamp`` and ``points<k>`` (the k-th marker's points, float64 x, y, z each)."""
+    t = Template().pack("I", len(markers))
+    for k, (ns, kind, width, rgba, n) in enumerate(markers):
+        _marker(t, frame, ns, kind, width, rgba, n, f"points{k}")
+    return t
+
+
+def points_bytes(xy: Sequence[tuple[float, float]]) -> bytes:
+    """geometry_msgs/Point of each (x, y) [m], z = 0."""
+    return struct.pack(f"<{3 * len(xy)}d", *(v for x, y in xy for v in (x, y, 0.0)))

@@ -20,7 +20,19 @@ from ..errors import FuzzysegError
 from ..geometry import compose, interpolate_track, inverse
 from ..linemap import LineMap
 from ..records import BeliefSnapshot, Estimates, LocalizationRun, PoseTrack, RunInfo
-from .cdr import frame_name, header_msg, pack_tf, pose_msg, ros_time, stamp_of
+from .cdr import (
+    frame_name,
+    header_msg,
+    line_markers_template,
+    pack_pose_cov,
+    pack_state,
+    pack_tf,
+    points_bytes,
+    pose_msg,
+    ros_time,
+    stamp_of,
+    time_bytes,
+)
 from .container import McapOut, check_type, open_bag, topic_list, write_mcap
 from .files import file_stem
 from .linemap import line_map_from_json
@@ -125,7 +137,7 @@ def box_markers_msg(est: Estimates, i: int, arrow_m: float = 0.6) -> object:
     header = header_msg(int(est.stamps_ns[i]), "map")
     (x0, x1), (y0, y1) = est.box_x[i], est.box_y[i]
     rect = [_point(x, y) for x, y in ((x0, y0), (x1, y0), (x1, y1), (x0, y1), (x0, y0))]
-    rgba = (0.1, 0.8, 0.2, 0.9) if est.converged[i] else (1.0, 0.55, 0.0, 0.9)
+    rgba = BOX_COLOURS[bool(est.converged[i])]
     x, y = est.poses[i, :2]
     rays = []
     if _heading_width(est.box_theta[i]) < 2 * math.pi - 1e-9:
@@ -133,6 +145,27 @@ def box_markers_msg(est: Estimates, i: int, arrow_m: float = 0.6) -> object:
             rays += [_point(x, y), _point(x + arrow_m * math.cos(a), y + arrow_m * math.sin(a))]
     return new(MARKER_ARRAY, markers=[_marker(header, "localization/box", rect, rgba, 0.03, 4),
                                       _marker(header, "localization/heading", rays, rgba, 0.02)])
+
+
+BOX_COLOURS = {True: (0.1, 0.8, 0.2, 0.9), False: (1.0, 0.55, 0.0, 0.9)}
+
+
+def box_markers_cdr(est: Estimates, i: int, arrow_m: float = 0.6) -> bytes:
+    """CDR bytes of :func:`box_markers_msg` (same bytes as rosbags' serialization)."""
+    (x0, x1), (y0, y1) = est.box_x[i], est.box_y[i]
+    rect = [(float(x), float(y)) for x, y in ((x0, y0), (x1, y0), (x1, y1), (x0, y1), (x0, y0))]
+    rgba = BOX_COLOURS[bool(est.converged[i])]
+    x, y = est.poses[i, :2]
+    rays = []
+    if _heading_width(est.box_theta[i]) < 2 * math.pi - 1e-9:
+        for a in est.box_theta[i]:
+            rays += [(float(x), float(y)),
+                     (float(x + arrow_m * math.cos(a)), float(y + arrow_m * math.sin(a)))]
+    template = line_markers_template("map", (("localization/box", 4, 0.03, rgba, len(rect)),
+                                             ("localization/heading", 5, 0.02, rgba,
+                                              len(rays))))
+    return template.fill({"stamp": time_bytes(int(est.stamps_ns[i])),
+                          "points0": points_bytes(rect), "points1": points_bytes(rays)})
 
 
 def map_to_odom(est: Estimates, odom: PoseTrack) -> tuple[np.ndarray, np.ndarray]:
@@ -215,19 +248,16 @@ def write_results(path: str | Path, run: LocalizationRun, odom: PoseTrack | None
                 add_tf(out, odom, "odom", frame_name(base_frame))
         for i in range(len(est)):
             stamp = int(est.stamps_ns[i])
-            header = header_msg(stamp, "map")
             x, y, theta = (float(v) for v in est.poses[i])
-            pose = new("geometry_msgs/msg/PoseWithCovariance", pose=pose_msg(x, y, theta),
-                       covariance=_covariance(est, i))
-            out.add("/estimate", POSE_COV_STAMPED, new(POSE_COV_STAMPED, header=header,
-                                                       pose=pose), stamp)
-            state = new(LOCALIZATION_STATE, header=header, x=x, y=y, theta=theta,
-                        reliability=float(est.reliability[i]), converged=bool(est.converged[i]),
-                        box_x=np.asarray(est.box_x[i], dtype=np.float64),
-                        box_y=np.asarray(est.box_y[i], dtype=np.float64),
-                        box_theta=np.asarray(est.box_theta[i], dtype=np.float64))
-            out.add("/localization", LOCALIZATION_STATE, state, stamp)
-            out.add("/localization/markers", MARKER_ARRAY, box_markers_msg(est, i), stamp)
+            out.add_raw("/estimate", POSE_COV_STAMPED,
+                        pack_pose_cov(stamp, "map", x, y, theta, _covariance(est, i).tolist()),
+                        stamp)
+            boxes = np.concatenate([est.box_x[i], est.box_y[i], est.box_theta[i]])
+            out.add_raw("/localization", LOCALIZATION_STATE,
+                        pack_state(stamp, "map", x, y, theta, float(est.reliability[i]),
+                                   bool(est.converged[i]),
+                                   np.asarray(boxes, dtype=np.float64).tolist()), stamp)
+            out.add_raw("/localization/markers", MARKER_ARRAY, box_markers_cdr(est, i), stamp)
         frame = _belief_frame(run.beliefs)
         for b in run.beliefs:
             heights, (x0, y0) = _in_frame(b, frame)
