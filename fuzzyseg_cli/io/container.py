@@ -24,7 +24,16 @@ from pathlib import Path
 
 from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
-from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata, Schema
+from mcap.records import (
+    Attachment,
+    Channel,
+    Chunk,
+    Footer,
+    Message,
+    MessageIndex,
+    Metadata,
+    Schema,
+)
 from mcap.stream_reader import (
     CRCValidationError,
     StreamReader,
@@ -43,6 +52,7 @@ MAGIC = b"\x89MCAP0\r\n"
 _U64 = struct.Struct("<Q")
 _MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 _MESSAGE_OPCODE = 0x05
+_MESSAGE_RECORD = struct.Struct("<BQHIQQ")  # opcode, length, then _MESSAGE_HEAD
 
 
 def _chunk_data(chunk: Chunk) -> bytes:
@@ -115,6 +125,52 @@ class McapOut:
         cid = self.channel(topic, typename)
         self.pending.append((int(stamp_ns), len(self.pending), cid, raw))
 
+    def _add_messages(self, messages: Iterator[tuple[int, int, int, bytes]]) -> bool:
+        """Write ``messages`` straight into the ``mcap`` writer's chunks: the same records,
+        statistics and message indexes as ``Writer.add_message``, without a ``Message``
+        object and five small writes per message. Returns False (nothing consumed) when the
+        writer's internals are not those of the ``mcap`` versions this was checked with."""
+        w = self.writer
+        stats = getattr(w, "_Writer__statistics", None)
+        chunk_size = getattr(w, "_Writer__chunk_size", None)
+        finalize = getattr(w, "_Writer__finalize_chunk", None)
+        if (stats is None or chunk_size is None or finalize is None
+                or getattr(w, "_Writer__chunk_builder", None) is None
+                or not hasattr(w._Writer__chunk_builder, "record_writer")):
+            return False
+        counts = stats.channel_message_counts
+        sequence = self.sequence
+        head = _MESSAGE_RECORD.pack
+        for stamp, _, cid, raw in messages:
+            builder = w._Writer__chunk_builder
+            buf = builder.record_writer._buffer
+            seq = sequence[cid] = sequence[cid] + 1
+            if stats.message_count == 0:
+                stats.message_start_time = stamp
+            elif stamp < stats.message_start_time:
+                stats.message_start_time = stamp
+            if stamp > stats.message_end_time:
+                stats.message_end_time = stamp
+            counts[cid] += 1
+            stats.message_count += 1
+            if builder.num_messages == 0:
+                builder.message_start_time = stamp
+            elif stamp < builder.message_start_time:
+                builder.message_start_time = stamp
+            if stamp > builder.message_end_time:
+                builder.message_end_time = stamp
+            index = builder.message_indices.get(cid)
+            if not index:
+                index = builder.message_indices[cid] = MessageIndex(channel_id=cid, records=[])
+            offset = buf.tell()
+            index.records.append((stamp, offset))
+            builder.num_messages += 1
+            buf.write(head(_MESSAGE_OPCODE, 22 + len(raw), cid, seq, stamp, stamp))
+            buf.write(raw)
+            if offset + 31 + len(raw) > chunk_size:
+                finalize()
+        return True
+
     def finish(self, attachments: dict[str, bytes], metadata: dict[str, dict[str, str]],
                stamp_ns: int, stream: Iterable[tuple[int, str, str, str, bytes]] = ()) -> None:
         """Write the queued messages merged in log-time order with ``stream``: (stamp [ns],
@@ -123,11 +179,12 @@ class McapOut:
         self.pending.sort(key=lambda p: (p[0], p[1]))
         streamed = ((stamp, -1, self.channel(topic, typename, definition), raw)
                     for stamp, topic, typename, definition, raw in stream)
-        for stamp, _, cid, raw in heapq.merge(self.pending, streamed,
-                                              key=lambda p: (p[0], p[1] >= 0)):
-            seq = self.sequence[cid] = self.sequence[cid] + 1
-            self.writer.add_message(cid, log_time=stamp, data=raw, publish_time=stamp,
-                                    sequence=seq)
+        merged = heapq.merge(self.pending, streamed, key=lambda p: (p[0], p[1] >= 0))
+        if not self._add_messages(merged):
+            for stamp, _, cid, raw in merged:
+                seq = self.sequence[cid] = self.sequence[cid] + 1
+                self.writer.add_message(cid, log_time=stamp, data=raw, publish_time=stamp,
+                                        sequence=seq)
         for name, data in attachments.items():
             self.writer.add_attachment(create_time=int(stamp_ns), log_time=int(stamp_ns),
                                        name=name, media_type="application/json", data=data)
