@@ -1,0 +1,31 @@
+"""The MCAP writer's direct chunk path writes the same file as ``mcap``'s add_message."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+from fuzzyseg_cli.io.container import McapOut
+
+
+def _file(fast: bool) -> bytes:
+    rng = np.random.default_rng(3)
+    buf = io.BytesIO()
+    out = McapOut(buf, summary_offsets=True)
+    assert out._add_messages(iter(())), "the installed mcap's writer internals changed"
+    if not fast:
+        out._add_messages = lambda messages: False
+    for k in range(400):  # > 2 MiB: several chunks; two channels, stamps with ties
+        out.add_raw("/a" if k % 3 else "/b", "std_msgs/msg/String",
+                    rng.bytes(int(rng.integers(0, 12_000))), 10**18 + 7 * (k // 2))
+    stream = ((10**18 + 5 * k, "/c", "std_msgs/msg/String", "string data", bytes([k % 256]) * 9)
+              for k in range(300))
+    out.finish({"a.json": b"{}"}, {"m": {"k": "v"}}, 10**18, stream)
+    return buf.getvalue()
+
+
+def test_direct_chunk_writes_equal_add_message() -> None:
+    fast, slow = _file(True), _file(False)
+    assert len(fast) > 2 * 1024 * 1024
+    assert fast == slow
