@@ -74,6 +74,22 @@ LATCHED_QOS = (
 LATCHED_TOPICS = ("/tf_static", "/map", "/map/segments")
 
 
+
+_CHECKED_MCAP = ((1, 2), (1, 6))  # the mcap releases whose Writer internals were checked
+
+
+def _fast_writer_checked() -> bool:
+    """True when the installed ``mcap`` is a release the direct chunk writer was checked
+    with (its private Writer attributes); any other release takes ``add_message``."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        major, minor = (int(x) for x in version("mcap").split(".")[:2])
+    except (PackageNotFoundError, ValueError):
+        return False
+    return _CHECKED_MCAP[0] <= (major, minor) <= _CHECKED_MCAP[1]
+
+
 class McapOut:
     """An MCAP writer for ROS 2 CDR messages with embedded ``ros2msg`` schemas."""
 
@@ -130,6 +146,8 @@ class McapOut:
         statistics and message indexes as ``Writer.add_message``, without a ``Message``
         object and five small writes per message. Returns False (nothing consumed) when the
         writer's internals are not those of the ``mcap`` versions this was checked with."""
+        if not _fast_writer_checked():
+            return False
         w = self.writer
         stats = getattr(w, "_Writer__statistics", None)
         chunk_size = getattr(w, "_Writer__chunk_size", None)

@@ -6,14 +6,16 @@ import io
 
 import numpy as np
 
-from fuzzyseg_cli.io.container import McapOut
+from fuzzyseg_cli.io.container import McapOut, _fast_writer_checked
 
 
 def _file(fast: bool) -> bytes:
     rng = np.random.default_rng(3)
     buf = io.BytesIO()
     out = McapOut(buf, summary_offsets=True)
-    assert out._add_messages(iter(())), "the installed mcap's writer internals changed"
+    # on an mcap release the direct path was checked with, it must be taken (else the test
+    # below compares add_message with itself); other releases fall back to add_message
+    assert out._add_messages(iter(())) == _fast_writer_checked()
     if not fast:
         out._add_messages = lambda messages: False
     for k in range(400):  # > 2 MiB: several chunks; two channels, stamps with ties
