@@ -28,7 +28,7 @@ import dataclasses
 import math
 import time
 from collections import deque
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -417,7 +417,7 @@ class RunRecorder:
         self._n += 1
 
     @property
-    def beliefs(self) -> list[BeliefSnapshot]:
+    def beliefs(self) -> Sequence[BeliefSnapshot]:
         """The belief snapshots kept so far."""
         return self._snapshots.snapshots
 

@@ -19,9 +19,10 @@ import io
 import struct
 import zlib
 from collections import defaultdict
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
+import numpy as np
 from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
 from mcap.records import (
@@ -115,6 +116,9 @@ class McapOut:
         self.channels: dict[str, int] = {}
         self.sequence: dict[int, int] = {}
         self.pending: list[tuple[int, int, int, bytes]] = []
+        # what was queued before each stream, and the streams, in the order they were given
+        self._sources: list[Iterable[tuple[int, int, int, bytes]]] = []
+        self._queued = 0
 
     def channel(self, topic: str, typename: str, definition: str | None = None) -> int:
         """The channel of ``topic`` (registered on first use, with ``definition`` or our
@@ -139,7 +143,40 @@ class McapOut:
     def add_raw(self, topic: str, typename: str, raw: bytes, stamp_ns: int) -> None:
         """Queue CDR bytes (with the encapsulation header) of a ``typename`` message."""
         cid = self.channel(topic, typename)
-        self.pending.append((int(stamp_ns), len(self.pending), cid, raw))
+        self.pending.append((int(stamp_ns), self._queued, cid, raw))
+        self._queued += 1
+
+    def add_stream(self, topics: list[tuple[str, str]],
+                   items: Iterable[tuple[int, int, bytes]]) -> None:
+        """Messages made only as they are written: ``items`` yields (stamp [ns], k, CDR
+        bytes) of ``topics[k]`` = (topic, type) in time order. Their channels are registered
+        now; at equal stamps they come after what was queued before this call and before
+        what is queued after it, as if they had been queued here one by one."""
+        cids = [self.channel(topic, typename) for topic, typename in topics]
+        self._sources.append(self.pending)
+        self.pending = []
+        self._sources.append((int(stamp), 0, cids[k], raw) for stamp, k, raw in items)
+
+    def add_series(self, topic: str, typename: str, stamps_ns: np.ndarray,
+                   pack: Callable[[int, int], list[bytes]], block: int = 8192) -> None:
+        """One message per stamp of ``stamps_ns``; ``pack(i, j)`` gives the CDR bytes of
+        messages ``i`` to ``j``. Packed a block at a time as they are written when the stamps
+        are in time order (else all at once, queued)."""
+        stamps = np.asarray(stamps_ns, dtype=np.int64)
+        if len(stamps) == 0:
+            return
+        if np.any(np.diff(stamps) < 0):
+            for stamp, raw in zip(stamps, pack(0, len(stamps)), strict=True):
+                self.add_raw(topic, typename, raw, int(stamp))
+            return
+
+        def items() -> Iterator[tuple[int, int, bytes]]:
+            for i in range(0, len(stamps), block):
+                j = min(i + block, len(stamps))
+                for stamp, raw in zip(stamps[i:j].tolist(), pack(i, j), strict=True):
+                    yield stamp, 0, raw
+
+        self.add_stream([(topic, typename)], items())
 
     def _add_messages(self, messages: Iterator[tuple[int, int, int, bytes]]) -> bool:
         """Write ``messages`` straight into the ``mcap`` writer's chunks: the same records,
@@ -194,10 +231,14 @@ class McapOut:
         """Write the queued messages merged in log-time order with ``stream``: (stamp [ns],
         topic, type, definition, CDR bytes) in time order, written as they come (a copied
         log is never held in memory)."""
-        self.pending.sort(key=lambda p: (p[0], p[1]))
+        sources = [*self._sources, self.pending]
+        for queued in sources:
+            if isinstance(queued, list):
+                queued.sort(key=lambda p: (p[0], p[1]))
         streamed = ((stamp, -1, self.channel(topic, typename, definition), raw)
                     for stamp, topic, typename, definition, raw in stream)
-        merged = heapq.merge(self.pending, streamed, key=lambda p: (p[0], p[1] >= 0))
+        # at equal stamps: the copied log first, then our messages in the order given
+        merged = heapq.merge(*sources, streamed, key=lambda p: (p[0], p[1] >= 0))
         if not self._add_messages(merged):
             for stamp, _, cid, raw in merged:
                 seq = self.sequence[cid] = self.sequence[cid] + 1

@@ -51,16 +51,20 @@ TRACK_CHUNK = 4096  # odometry messages decoded at a time while a log is read
 
 
 def add_track(out: McapOut, topic: str, track: PoseTrack) -> None:
-    for stamp, raw in zip(track.stamps_ns, pack_odometry(track), strict=True):
-        out.add_raw(topic, ODOMETRY, raw, int(stamp))
+    """``topic``: ``nav_msgs/Odometry`` at every pose of ``track`` (packed as written)."""
+    def pack(i: int, j: int) -> list[bytes]:
+        vel = None if track.velocities is None else track.velocities[i:j]
+        return pack_odometry(PoseTrack(track.stamps_ns[i:j], track.poses[i:j], track.frame_id,
+                                       track.child_frame_id, vel))
+
+    out.add_series(topic, ODOMETRY, track.stamps_ns, pack)
 
 
 def add_tf(out: McapOut, track: PoseTrack, parent: str = "odom",
            child: str = "base_link") -> None:
     """``/tf``: ``parent`` -> ``child`` at every pose of ``track``."""
-    for stamp, raw in zip(track.stamps_ns, pack_tf(track.stamps_ns, track.poses, parent, child),
-                          strict=True):
-        out.add_raw("/tf", TF_MESSAGE, raw, int(stamp))
+    out.add_series("/tf", TF_MESSAGE, track.stamps_ns,
+                   lambda i, j: pack_tf(track.stamps_ns[i:j], track.poses[i:j], parent, child))
 
 
 def write_log(path: str | Path, log: Log,

@@ -241,34 +241,51 @@ def write_results(path: str | Path, run: LocalizationRun, odom: PoseTrack | None
             out.add("/map/segments", MARKER_ARRAY, map_markers_msg(run.line_map, start), start)
         if odom is not None and len(odom) and len(est):
             stamps, poses = map_to_odom(est, odom)
-            for stamp, raw in zip(stamps, pack_tf(stamps, poses, "map", "odom"), strict=True):
-                out.add_raw("/tf", TF_MESSAGE, raw, int(stamp))
+            out.add_series("/tf", TF_MESSAGE, stamps,
+                           lambda i, j, s=stamps, p=poses: pack_tf(s[i:j], p[i:j], "map", "odom"))
             copied = inputs is not None and "/tf" in input_topics
             if not (copied and _tf_has_odom(inputs, frame_name(base_frame))):
                 add_tf(out, odom, "odom", frame_name(base_frame))
-        for i in range(len(est)):
-            stamp = int(est.stamps_ns[i])
-            x, y, theta = (float(v) for v in est.poses[i])
-            out.add_raw("/estimate", POSE_COV_STAMPED,
-                        pack_pose_cov(stamp, "map", x, y, theta, _covariance(est, i).tolist()),
-                        stamp)
-            boxes = np.concatenate([est.box_x[i], est.box_y[i], est.box_theta[i]])
-            out.add_raw("/localization", LOCALIZATION_STATE,
-                        pack_state(stamp, "map", x, y, theta, float(est.reliability[i]),
-                                   bool(est.converged[i]),
-                                   np.asarray(boxes, dtype=np.float64).tolist()), stamp)
-            out.add_raw("/localization/markers", MARKER_ARRAY, box_markers_cdr(est, i), stamp)
+        def cycles() -> Iterator[tuple[int, int, bytes]]:
+            for i in range(len(est)):
+                stamp = int(est.stamps_ns[i])
+                x, y, theta = (float(v) for v in est.poses[i])
+                yield stamp, 0, pack_pose_cov(stamp, "map", x, y, theta,
+                                              _covariance(est, i).tolist())
+                boxes = np.concatenate([est.box_x[i], est.box_y[i], est.box_theta[i]])
+                yield stamp, 1, pack_state(stamp, "map", x, y, theta,
+                                           float(est.reliability[i]), bool(est.converged[i]),
+                                           np.asarray(boxes, dtype=np.float64).tolist())
+                yield stamp, 2, box_markers_cdr(est, i)
+
         frame = _belief_frame(run.beliefs)
-        for b in run.beliefs:
-            heights, (x0, y0) = _in_frame(b, frame)
-            rows, cols = heights.shape
-            data = np.clip(np.rint(np.nan_to_num(heights) * 100.0), 0, 100).astype(np.int8)
-            info = new("nav_msgs/msg/MapMetaData", map_load_time=ros_time(b.stamp_ns),
-                       resolution=float(b.resolution), width=cols, height=rows,
-                       origin=pose_msg(x0, y0, 0.0))
-            grid = new(OCCUPANCY_GRID, header=header_msg(b.stamp_ns, "map"), info=info,
-                       data=data.reshape(-1))
-            out.add("/belief", OCCUPANCY_GRID, grid, int(b.stamp_ns))
+
+        def beliefs() -> Iterator[tuple[int, int, bytes]]:
+            for b in run.beliefs:
+                heights, (x0, y0) = _in_frame(b, frame)
+                rows, cols = heights.shape
+                data = np.clip(np.rint(np.nan_to_num(heights) * 100.0), 0, 100).astype(np.int8)
+                info = new("nav_msgs/msg/MapMetaData", map_load_time=ros_time(b.stamp_ns),
+                           resolution=float(b.resolution), width=cols, height=rows,
+                           origin=pose_msg(x0, y0, 0.0))
+                grid = new(OCCUPANCY_GRID, header=header_msg(b.stamp_ns, "map"), info=info,
+                           data=data.reshape(-1))
+                yield int(b.stamp_ns), 0, bytes(out.store.serialize_cdr(grid, OCCUPANCY_GRID))
+
+        # made as they are written (the memory of a run does not grow with its log), when
+        # in time order; else queued, and sorted on writing
+        cycle_topics = [("/estimate", POSE_COV_STAMPED), ("/localization", LOCALIZATION_STATE),
+                        ("/localization/markers", MARKER_ARRAY)]
+        for topics, items, times in (
+                (cycle_topics, cycles, est.stamps_ns),
+                ([("/belief", OCCUPANCY_GRID)], beliefs, [b.stamp_ns for b in run.beliefs])):
+            if len(times) == 0:
+                continue
+            if np.all(np.diff(np.asarray(times, dtype=np.int64)) >= 0):
+                out.add_stream(topics, items())
+            else:
+                for stamp, k, raw in items():
+                    out.add_raw(topics[k][0], topics[k][1], raw, stamp)
         if run.ground_truth is not None:
             add_track(out, "/ground_truth", run.ground_truth)
 
