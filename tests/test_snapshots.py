@@ -44,3 +44,13 @@ def test_period_zero_keeps_every_cycle():
     for t in range(3):
         log.offer(t, np.ones((3, 3)), 0.1, (0.0, 0.0))
     assert len(log.snapshots) == 3
+
+
+def test_a_snapshot_reads_back_as_the_hundredths_belief_carries():
+    rng = np.random.default_rng(0)
+    heights = rng.random((30, 40)).astype(np.float32)
+    log = SnapshotLog(period=0.0)
+    log.offer(0, heights, 0.1, (0.0, 0.0))
+    back = log.snapshots[0].heights
+    assert back.shape == heights.shape
+    assert np.array_equal(np.rint(back * 100.0), np.clip(np.rint(heights * 100.0), 0, 100))

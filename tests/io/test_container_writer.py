@@ -31,3 +31,28 @@ def test_direct_chunk_writes_equal_add_message() -> None:
     fast, slow = _file(True), _file(False)
     assert len(fast) > 2 * 1024 * 1024
     assert fast == slow
+
+
+def _ordered(streamed: bool) -> bytes:
+    """Queued messages, then a series and a stream, then more queued ones, with ties."""
+    buf = io.BytesIO()
+    out = McapOut(buf, summary_offsets=False)
+    out.add_raw("/a", "std_msgs/msg/String", b"a0", 10)
+    out.add_raw("/a", "std_msgs/msg/String", b"a1", 20)
+    stamps = np.array([10, 10, 20, 30, 30], dtype=np.int64)
+    series = [bytes([k]) * 3 for k in range(len(stamps))]
+    if streamed:
+        out.add_series("/s", "std_msgs/msg/String", stamps, lambda i, j: series[i:j], block=2)
+        out.add_stream([("/t", "std_msgs/msg/String")], ((int(t), 0, b"t%d" % t) for t in (5, 20)))
+    else:
+        for t, raw in zip(stamps, series, strict=True):
+            out.add_raw("/s", "std_msgs/msg/String", raw, int(t))
+        for t in (5, 20):
+            out.add_raw("/t", "std_msgs/msg/String", b"t%d" % t, t)
+    out.add_raw("/a", "std_msgs/msg/String", b"a2", 20)
+    out.finish({}, {}, 0, iter([(20, "/in", "std_msgs/msg/String", "string data", b"in")]))
+    return buf.getvalue()
+
+
+def test_streamed_messages_are_written_as_if_queued() -> None:
+    assert _ordered(True) == _ordered(False)
