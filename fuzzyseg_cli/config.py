@@ -293,6 +293,11 @@ class GridConfig:
     #   breaks the tie of a plateau, e.g. along a corridor
     track_angle_deg: float = 30.0  # deg, ... or turn farther than this from it: in a
     #   corridor the plateau holds both directions along it, and their mean can flip
+    track_level: float = 0.3  # -, ... and those cells are the ones within track_radius of
+    #   it, one of whose heading hypotheses is centred within track_angle_deg of its heading
+    #   and reaches this share of the highest cell: the prior's hypothesis is kept while it
+    #   stands at all (the estimate is then not converged while it is below peak_threshold,
+    #   another place beating it); with none, the estimate jumps and is not converged
     refine: bool = True  # -, once converged, refine the pose by weighted least squares of the
     #   observed segments against the map segments they match (grid/refine.py)
     refine_prior: float = 0.05  # m, the refinement's prior on the grid's position (a corridor
@@ -374,7 +379,7 @@ RANGES: dict[str, tuple[str | float, float]] = {
     **{f"grid.{n}": (0.0, 1.0) for n in (
         "obs_floor", "window_threshold", "bias_floor", "height_floor", "outlier_gate",
         "conflict_to_bias", "peak_threshold", "box_threshold", "reliability_threshold",
-        "rival_ratio", "cell_spread", "converged_max_outliers")},
+        "rival_ratio", "cell_spread", "converged_max_outliers", "track_level")},
     "grid.height_floor": (POSITIVE, 1.0), "grid.peak_threshold": (POSITIVE, 1.0),
 }
 _ASCII_FLOAT = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?", re.ASCII)

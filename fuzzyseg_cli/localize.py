@@ -254,8 +254,11 @@ class Localizer:
             obs = self._apply_observations(r.odom)
             applied = self._applied  # observations applied this update
             # once a fix has been reported, the previous estimate moved by the odometry
-            # breaks the ties of a plateau (grid/estimate.py, "Tracking")
-            prior = compose(self._estimate.pose, pending) if self._tracking else None
+            # breaks the ties of a plateau and is kept while its hypothesis stands
+            # (grid/estimate.py, "Tracking"), unless observations stopped fitting (lost)
+            lost = sum(self._recent) > gcfg.lost_share * max(len(self._recent), 1)
+            prior = compose(self._estimate.pose, pending) if self._tracking and not lost \
+                else None
             self._ref = r.odom.copy()
             pending = np.zeros(3)
             est = estimate(self.grid, gcfg, prior)
@@ -264,7 +267,7 @@ class Localizer:
                 est = Estimate(est.pose, est.reliability, False, est.box_x, est.box_y,
                                est.box_theta)
             # observations that stopped fitting: not converged, whatever the blob looks like
-            if est.converged and sum(self._recent) > gcfg.lost_share * max(len(self._recent), 1):
+            if est.converged and lost:
                 est = Estimate(est.pose, est.reliability, False, est.box_x, est.box_y,
                                est.box_theta)
             if est.converged and gcfg.refine:  # sub-cell refinement (grid/refine.py)

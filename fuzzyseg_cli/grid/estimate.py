@@ -139,27 +139,71 @@ def _centre(grid: PossibilityGrid, rr: np.ndarray, cc: np.ndarray, px: np.ndarra
     return x, y, float(math.atan2((wt * np.sin(th)).sum(), (wt * np.cos(th)).sum()))
 
 
-def _tracked(grid: PossibilityGrid, top: np.ndarray, prior: np.ndarray, radius: float,
-             level: float = 2.0) -> tuple[float, float, float] | None:
-    """Centre of gravity ``(x, y, θ)`` of the top cells within ``radius`` [m] of ``prior``
-    whose heading trapezoid holds the prior's heading, or None when there are none."""
+def _tracked(grid: PossibilityGrid, prior: np.ndarray, radius: float, angle: float,
+             level: float, top_share: float) -> tuple[float, float, float, float] | None:
+    """The prior-consistent hypothesis: ``(x, y, θ, height)`` of the cells within ``radius``
+    [m] of ``prior`` one of whose heading hypotheses is centred within ``angle`` [rad] of
+    the prior's heading (or is vague) and reaches ``level``; None when there are none.
+
+    Per cell the hypothesis used is the highest such one; the pose is the centre of gravity
+    (weights: that hypothesis' height) of those reaching ``top_share`` of the highest of
+    them, the heading the circular mean of their centres (vague ones left out), ``height``
+    that highest height."""
     rows, cols = grid.shape
     r = int(math.ceil(radius / grid.cell_size))
     pr, pc = grid.cell_of(prior[0], prior[1])
     r0, r1, c0, c1 = max(0, pr - r), min(rows, pr + r + 1), max(0, pc - r), min(cols, pc + r + 1)
     if r0 >= r1 or c0 >= c1:
         return None
-    rr, cc = np.nonzero(top[r0:r1, c0:c1])
+    h1 = grid.height[r0:r1, c0:c1]
+    h2 = grid.height2[r0:r1, c0:c1]
+    rr, cc = np.nonzero((h1 >= level) | (h2 >= level))
+    if len(rr) == 0:
+        return None
     rr, cc = rr + r0, cc + c0
+    th1 = grid.heading[rr, cc].astype(float)
+    th2 = grid.heading2[rr, cc].astype(float)
+    vague1 = grid.core[rr, cc] >= FULL
+    vague2 = grid.core2[rr, cc] >= FULL
+    w1 = np.where(vague1 | (np.abs(wrap_angle(th1 - prior[2])) <= angle),
+                  grid.height[rr, cc], 0.0).astype(float)
+    w2 = np.where(vague2 | (np.abs(wrap_angle(th2 - prior[2])) <= angle),
+                  grid.height2[rr, cc], 0.0).astype(float)
+    second = w2 > w1
+    w = np.where(second, w2, w1)
+    th = np.where(second, th2, th1)
+    vague = np.where(second, vague2, vague1)
     px, py = _mass_positions(grid, rr, cc)
-    off = np.abs(wrap_angle(grid.heading[rr, cc].astype(float) - prior[2]))
-    holds = (grid.core[rr, cc] >= FULL) | (off <= grid.support[rr, cc])
-    off2 = np.abs(wrap_angle(grid.heading2[rr, cc].astype(float) - prior[2]))
-    holds |= (grid.height2[rr, cc] >= level) & (off2 <= grid.support2[rr, cc])
-    near = (np.hypot(px - prior[0], py - prior[1]) <= radius) & holds
+    near = (np.hypot(px - prior[0], py - prior[1]) <= radius) & (w >= level)
     if not near.any():
         return None
-    return _centre(grid, rr[near], cc[near], px[near], py[near], float(prior[2]), level)
+    best = float(w[near].max())
+    keep = near & (w >= top_share * best)
+    w, px, py, th, vague = w[keep], px[keep], py[keep], th[keep], vague[keep]
+    x, y = float((w * px).sum() / w.sum()), float((w * py).sum() / w.sum())
+    wt = w * ~vague
+    theta = float(prior[2]) if wt.sum() <= 0 else float(
+        math.atan2((wt * np.sin(th)).sum(), (wt * np.cos(th)).sum()))
+    return x, y, theta, best
+
+
+def _follow(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray,
+            pose: tuple[float, float, float], converged: bool, hmax: float
+            ) -> tuple[float, float, float, bool]:
+    """Tracking (module docstring): the pose ``(x, y, θ)`` and converged flag once the
+    previous estimate moved by odometry, ``prior``, is known, given the blob's ``pose``."""
+    x, y, theta = pose
+    jump = (math.hypot(x - prior[0], y - prior[1]) > config.track_radius
+            or abs(wrap_angle(theta - prior[2])) > math.radians(config.track_angle_deg))
+    if not jump:
+        return x, y, theta, converged
+    tracked = _tracked(grid, prior, config.track_radius, math.radians(config.track_angle_deg),
+                       config.track_level * max(hmax, 1e-12), config.peak_threshold)
+    if tracked is None:  # the belief left the tracked pose: no fix until it holds again
+        return x, y, theta, False
+    x, y, theta, best = tracked
+    # the prior's hypothesis still stands but another place beats it: two hypotheses
+    return x, y, theta, converged and best >= config.peak_threshold * hmax
 
 
 def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None = None
@@ -216,11 +260,8 @@ def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None
         half = np.where(k >= FULL, FULL, s - alpha * (s - k))
         box_t = heading_interval(np.concatenate([grid.heading[hr, hc], grid.heading2[hr2, hc2]]
                                                 ).astype(float), half)
-    if (prior is not None and config.track_radius > 0
-            and (math.hypot(x - prior[0], y - prior[1]) > config.track_radius
-                 or abs(wrap_angle(theta - prior[2])) > math.radians(config.track_angle_deg))):
-        tracked = _tracked(grid, top, np.asarray(prior, float), config.track_radius, level)
-        if tracked is not None:
-            x, y, theta = tracked
+    if prior is not None and config.track_radius > 0:
+        x, y, theta, converged = _follow(grid, config, np.asarray(prior, float), (x, y, theta),
+                                         converged, hmax)
     return Estimate(np.array([x, y, theta]), float(min(reliability, 1.0)), converged, box_x,
                     box_y, np.array(box_t, float))

@@ -291,3 +291,56 @@ def test_tracking_keeps_the_direction_the_robot_was_going() -> None:
     assert math.hypot(tracked.pose[0] - 2.05, tracked.pose[1] - 2.05) < 0.1
     loose = dataclasses.replace(cfg, track_angle_deg=190.0)  # turning never counts
     assert np.allclose(estimate(g, loose, np.array([2.05, 2.05, 0.03])).pose, plain.pose)
+
+
+def _blob(grid: PossibilityGrid, x: float, y: float, theta: float, height: float) -> None:
+    """A 3 × 3 blob of cells at (x, y) facing ``theta`` with sharp heading sets."""
+    r, c = grid.cell_of(x, y)
+    grid.height[r - 1:r + 2, c - 1:c + 2] = height
+    grid.heading[r - 1:r + 2, c - 1:c + 2] = theta
+    grid.core[r - 1:r + 2, c - 1:c + 2] = 0.02
+    grid.support[r - 1:r + 2, c - 1:c + 2] = 0.05
+
+
+def test_tracking_holds_the_prior_hypothesis_against_a_higher_distant_one() -> None:
+    # while tracking, a compact blob 3 m away turned 90° beats the blob at the prior (0.6 of
+    # it): the estimate stays at the prior's hypothesis and is not converged (two comparable
+    # hypotheses); with the prior's hypothesis gone too low it jumps, still not converged
+    cfg = GridConfig()
+    g = PossibilityGrid.ignorance(BOX, cfg)
+    _peak(g, 1.05, 1.05, 0.0)
+    g.height[:] = 1e-6
+    _blob(g, 4.05, 2.55, math.pi / 2, 1.0)
+    assert estimate(g, cfg).converged  # alone, the distant blob is a fix
+    _blob(g, 1.05, 1.05, 0.0, 0.6)
+    prior = np.array([1.1, 1.0, 0.02])
+    est = estimate(g, cfg, prior)
+    assert math.hypot(est.pose[0] - 1.05, est.pose[1] - 1.05) < 0.05
+    assert abs(est.pose[2]) < 0.01
+    assert not est.converged
+    _blob(g, 1.05, 1.05, 0.0, 0.1)  # below track_level: the prior's hypothesis is gone
+    est = estimate(g, cfg, prior)
+    assert math.hypot(est.pose[0] - 4.05, est.pose[1] - 2.55) < 0.05
+    assert not est.converged
+
+
+def test_tracking_does_not_take_a_wide_set_centred_elsewhere_as_the_prior_heading() -> None:
+    # the cells at the prior face 60° away with a support wide enough to hold the prior's
+    # heading: that is not the prior's hypothesis; the one in the second slot, facing the
+    # prior's way, is
+    cfg = GridConfig()
+    g = PossibilityGrid.ignorance(BOX, cfg)
+    _peak(g, 2.05, 2.05, 0.0)
+    g.height[:] = 1e-6
+    _blob(g, 2.05, 2.05, math.radians(60), 1.0)
+    r, c = g.cell_of(2.05, 2.05)
+    g.support[r - 1:r + 2, c - 1:c + 2] = math.radians(70)
+    g.core[r - 1:r + 2, c - 1:c + 2] = math.radians(50)
+    est = estimate(g, cfg, np.array([2.05, 2.05, 0.0]))
+    assert not est.converged  # the blob turned 60° from the tracked pose: no fix
+    g.height2[r - 1:r + 2, c - 1:c + 2] = 0.9
+    g.heading2[r - 1:r + 2, c - 1:c + 2] = math.radians(-2)
+    g.core2[r - 1:r + 2, c - 1:c + 2] = 0.02
+    g.support2[r - 1:r + 2, c - 1:c + 2] = 0.05
+    est = estimate(g, cfg, np.array([2.05, 2.05, 0.0]))
+    assert abs(est.pose[2] - math.radians(-2)) < 0.01
