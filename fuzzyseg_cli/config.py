@@ -287,17 +287,19 @@ class GridConfig:
     #   steering: true yaw rate differs from odometry by up to ~20 %)
     heading_per_m_deg: float = 2.0  # deg/m, heading widening per metre travelled
     # --- estimate
-    track_radius: float = 0.5  # m, once converged, an estimate that would jump farther than
-    #   this from the previous one moved by odometry is instead the centre of the top cells
-    #   this close to it, if there are any (0 = always the centre of the highest blob):
-    #   breaks the tie of a plateau, e.g. along a corridor
-    track_angle_deg: float = 30.0  # deg, ... or turn farther than this from it: in a
-    #   corridor the plateau holds both directions along it, and their mean can flip
-    track_level: float = 0.3  # -, ... and those cells are the ones within track_radius of
-    #   it, one of whose heading hypotheses is centred within track_angle_deg of its heading
-    #   and reaches this share of the highest cell: the prior's hypothesis is kept while it
-    #   stands at all (the estimate is then not converged while it is below peak_threshold,
-    #   another place beating it); with none, the estimate jumps and is not converged
+    track_radius: float = 0.5  # m, once converged, the estimate is the prior-consistent
+    #   hypothesis (grid/estimate.py "Tracking"): the cells this close to the previous
+    #   estimate moved by odometry (the prior) that hold its heading; with none the estimate
+    #   jumps to the highest blob and is not converged (0 = always the highest blob)
+    track_angle_deg: float = 30.0  # deg, a cell holds the prior's heading when a heading
+    #   hypothesis' core comes this close to it (its heading is then the core's nearest to
+    #   the prior's); the CARMEN logs' odometry errs up to 19 deg in one step (Belgioioso)
+    track_level: float = 0.1  # -, ... and that hypothesis reaches this share of the highest
+    #   cell: the prior's hypothesis is kept while it stands at all, the estimate not
+    #   converged while it is below peak_threshold (another place beats it). Chosen by
+    #   leaving one log out over Intel, Freiburg 101, Seattle, Belgioioso (all starts): 0.1
+    #   against 0.3 helped Intel (from 100: max 7.06 -> 0.63 m) and Freiburg (from 0: 1.56 ->
+    #   0.57 m, from 100: 1.42 -> 0.60 m), left Seattle and Belgioioso unchanged
     refine: bool = True  # -, once converged, refine the pose by weighted least squares of the
     #   observed segments against the map segments they match (grid/refine.py)
     refine_prior: float = 0.05  # m, the refinement's prior on the grid's position (a corridor

@@ -139,52 +139,55 @@ def _centre(grid: PossibilityGrid, rr: np.ndarray, cc: np.ndarray, px: np.ndarra
     return x, y, float(math.atan2((wt * np.sin(th)).sum(), (wt * np.cos(th)).sum()))
 
 
+def _toward(centre: np.ndarray, core: np.ndarray, ref: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per heading set (centre, core half-width) [rad]: the fully possible heading nearest
+    ``ref`` (``ref`` clamped into the core) and how far ``ref`` lies outside the core."""
+    off = wrap_angle(ref - centre)
+    inside = np.clip(off, -core, core)
+    return centre + inside, np.abs(off - inside)
+
+
 def _tracked(grid: PossibilityGrid, prior: np.ndarray, radius: float, angle: float,
              level: float, top_share: float) -> tuple[float, float, float, float] | None:
     """The prior-consistent hypothesis: ``(x, y, θ, height)`` of the cells within ``radius``
-    [m] of ``prior`` one of whose heading hypotheses is centred within ``angle`` [rad] of
-    the prior's heading (or is vague) and reaches ``level``; None when there are none.
+    [m] of ``prior`` one of whose heading hypotheses reaches ``level`` and has its core
+    within ``angle`` [rad] of the prior's heading; None when there are none.
 
-    Per cell the hypothesis used is the highest such one; the pose is the centre of gravity
-    (weights: that hypothesis' height) of those reaching ``top_share`` of the highest of
-    them, the heading the circular mean of their centres (vague ones left out), ``height``
-    that highest height."""
+    Per cell the hypothesis used is the highest such one, and its heading the fully
+    possible one nearest the prior's (a core holding the prior's heading gives it: the tie
+    broken as along a plateau). The pose is the centre of gravity (weights: that
+    hypothesis' height) of the cells reaching ``top_share`` of the highest of them, the
+    heading the circular mean of theirs, ``height`` that highest height."""
     rows, cols = grid.shape
     r = int(math.ceil(radius / grid.cell_size))
     pr, pc = grid.cell_of(prior[0], prior[1])
     r0, r1, c0, c1 = max(0, pr - r), min(rows, pr + r + 1), max(0, pc - r), min(cols, pc + r + 1)
     if r0 >= r1 or c0 >= c1:
         return None
-    h1 = grid.height[r0:r1, c0:c1]
-    h2 = grid.height2[r0:r1, c0:c1]
-    rr, cc = np.nonzero((h1 >= level) | (h2 >= level))
+    rr, cc = np.nonzero((grid.height[r0:r1, c0:c1] >= level)
+                        | (grid.height2[r0:r1, c0:c1] >= level))
     if len(rr) == 0:
         return None
     rr, cc = rr + r0, cc + c0
-    th1 = grid.heading[rr, cc].astype(float)
-    th2 = grid.heading2[rr, cc].astype(float)
-    vague1 = grid.core[rr, cc] >= FULL
-    vague2 = grid.core2[rr, cc] >= FULL
-    w1 = np.where(vague1 | (np.abs(wrap_angle(th1 - prior[2])) <= angle),
-                  grid.height[rr, cc], 0.0).astype(float)
-    w2 = np.where(vague2 | (np.abs(wrap_angle(th2 - prior[2])) <= angle),
-                  grid.height2[rr, cc], 0.0).astype(float)
+    ref = float(prior[2])
+    th1, out1 = _toward(grid.heading[rr, cc].astype(float),
+                        np.minimum(grid.core[rr, cc], math.pi).astype(float), ref)
+    th2, out2 = _toward(grid.heading2[rr, cc].astype(float),
+                        np.minimum(grid.core2[rr, cc], math.pi).astype(float), ref)
+    w1 = np.where(out1 <= angle, grid.height[rr, cc], 0.0).astype(float)
+    w2 = np.where(out2 <= angle, grid.height2[rr, cc], 0.0).astype(float)
     second = w2 > w1
     w = np.where(second, w2, w1)
     th = np.where(second, th2, th1)
-    vague = np.where(second, vague2, vague1)
     px, py = _mass_positions(grid, rr, cc)
     near = (np.hypot(px - prior[0], py - prior[1]) <= radius) & (w >= level)
     if not near.any():
         return None
     best = float(w[near].max())
     keep = near & (w >= top_share * best)
-    w, px, py, th, vague = w[keep], px[keep], py[keep], th[keep], vague[keep]
+    w, px, py, th = w[keep], px[keep], py[keep], th[keep]
     x, y = float((w * px).sum() / w.sum()), float((w * py).sum() / w.sum())
-    wt = w * ~vague
-    theta = float(prior[2]) if wt.sum() <= 0 else float(
-        math.atan2((wt * np.sin(th)).sum(), (wt * np.cos(th)).sum()))
-    return x, y, theta, best
+    return x, y, float(math.atan2((w * np.sin(th)).sum(), (w * np.cos(th)).sum())), best
 
 
 def _follow(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray,
@@ -193,10 +196,6 @@ def _follow(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray,
     """Tracking (module docstring): the pose ``(x, y, θ)`` and converged flag once the
     previous estimate moved by odometry, ``prior``, is known, given the blob's ``pose``."""
     x, y, theta = pose
-    jump = (math.hypot(x - prior[0], y - prior[1]) > config.track_radius
-            or abs(wrap_angle(theta - prior[2])) > math.radians(config.track_angle_deg))
-    if not jump:
-        return x, y, theta, converged
     tracked = _tracked(grid, prior, config.track_radius, math.radians(config.track_angle_deg),
                        config.track_level * max(hmax, 1e-12), config.peak_threshold)
     if tracked is None:  # the belief left the tracked pose: no fix until it holds again

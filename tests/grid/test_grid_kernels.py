@@ -237,8 +237,12 @@ def test_tracking_breaks_the_tie_of_a_corridor_plateau() -> None:
     assert (tracked.reliability, tracked.converged) == (plain.reliability, plain.converged)
     assert np.array_equal(tracked.box_x, plain.box_x)
     assert np.array_equal(tracked.box_y, plain.box_y)
-    for prior in ([1.05, 1.1, math.pi], [4.0, 3.0, 0.0], [1.05, 1.6, 0.0]):
-        assert np.allclose(estimate(g, cfg, np.array(prior)).pose, plain.pose)
+    for prior in ([1.05, 1.1, math.pi], [4.0, 3.0, 0.0]):  # not the plateau's hypothesis
+        est = estimate(g, cfg, np.array(prior))
+        assert np.allclose(est.pose, plain.pose) and not est.converged  # a jump: no fix
+    mid = estimate(g, cfg, np.array([1.05, 1.6, 0.0]))  # the top cells near the prior
+    near = ys[r0:r0 + 15][np.abs(ys[r0:r0 + 15] - 1.6) <= cfg.track_radius]
+    assert abs(mid.pose[1] - near.mean()) < 0.05
     off = dataclasses.replace(cfg, track_radius=0.0)
     assert np.allclose(estimate(g, off, np.array([1.05, 1.1, 0.0])).pose, plain.pose)
 
@@ -289,8 +293,8 @@ def test_tracking_keeps_the_direction_the_robot_was_going() -> None:
     tracked = estimate(g, cfg, np.array([2.05, 2.05, 0.03]))
     assert abs(tracked.pose[2]) < 0.05
     assert math.hypot(tracked.pose[0] - 2.05, tracked.pose[1] - 2.05) < 0.1
-    loose = dataclasses.replace(cfg, track_angle_deg=190.0)  # turning never counts
-    assert np.allclose(estimate(g, loose, np.array([2.05, 2.05, 0.03])).pose, plain.pose)
+    back = estimate(g, cfg, np.array([2.05, 2.05, math.pi - 0.03]))  # and -x when going -x
+    assert abs(abs(back.pose[2]) - math.pi) < 0.05
 
 
 def _blob(grid: PossibilityGrid, x: float, y: float, theta: float, height: float) -> None:
@@ -318,7 +322,7 @@ def test_tracking_holds_the_prior_hypothesis_against_a_higher_distant_one() -> N
     assert math.hypot(est.pose[0] - 1.05, est.pose[1] - 1.05) < 0.05
     assert abs(est.pose[2]) < 0.01
     assert not est.converged
-    _blob(g, 1.05, 1.05, 0.0, 0.1)  # below track_level: the prior's hypothesis is gone
+    _blob(g, 1.05, 1.05, 0.0, 0.05)  # below track_level: the prior's hypothesis is gone
     est = estimate(g, cfg, prior)
     assert math.hypot(est.pose[0] - 4.05, est.pose[1] - 2.55) < 0.05
     assert not est.converged
