@@ -320,7 +320,7 @@ def test_tracking_holds_the_prior_hypothesis_against_a_higher_distant_one() -> N
     prior = np.array([1.1, 1.0, 0.02])
     est = estimate(g, cfg, prior)
     assert math.hypot(est.pose[0] - 1.05, est.pose[1] - 1.05) < 0.05
-    assert abs(est.pose[2]) < 0.01
+    assert abs(est.pose[2]) <= 0.02 + 1e-6  # the prior's heading, within the core
     assert not est.converged
     _blob(g, 1.05, 1.05, 0.0, 0.05)  # below track_level: the prior's hypothesis is gone
     est = estimate(g, cfg, prior)
