@@ -328,23 +328,25 @@ def test_tracking_holds_the_prior_hypothesis_against_a_higher_distant_one() -> N
     assert not est.converged
 
 
-def test_tracking_does_not_take_a_wide_set_centred_elsewhere_as_the_prior_heading() -> None:
-    # the cells at the prior face 60° away with a support wide enough to hold the prior's
-    # heading: that is not the prior's hypothesis; the one in the second slot, facing the
-    # prior's way, is
+def test_tracking_takes_the_heading_of_the_prior_hypothesis() -> None:
+    # cells at the prior facing 60° away (sharp sets) are not the prior's hypothesis: no fix;
+    # a second hypothesis there facing -2° is, and gives its heading; a wide core reaching
+    # to 10° of the prior's heading gives the core's heading nearest the prior's
     cfg = GridConfig()
     g = PossibilityGrid.ignorance(BOX, cfg)
     _peak(g, 2.05, 2.05, 0.0)
     g.height[:] = 1e-6
     _blob(g, 2.05, 2.05, math.radians(60), 1.0)
+    prior = np.array([2.05, 2.05, 0.0])
+    assert not estimate(g, cfg, prior).converged
     r, c = g.cell_of(2.05, 2.05)
-    g.support[r - 1:r + 2, c - 1:c + 2] = math.radians(70)
-    g.core[r - 1:r + 2, c - 1:c + 2] = math.radians(50)
-    est = estimate(g, cfg, np.array([2.05, 2.05, 0.0]))
-    assert not est.converged  # the blob turned 60° from the tracked pose: no fix
     g.height2[r - 1:r + 2, c - 1:c + 2] = 0.9
     g.heading2[r - 1:r + 2, c - 1:c + 2] = math.radians(-2)
     g.core2[r - 1:r + 2, c - 1:c + 2] = 0.02
     g.support2[r - 1:r + 2, c - 1:c + 2] = 0.05
-    est = estimate(g, cfg, np.array([2.05, 2.05, 0.0]))
-    assert abs(est.pose[2] - math.radians(-2)) < 0.01
+    est = estimate(g, cfg, prior)
+    assert abs(est.pose[2] - math.radians(-2)) < 0.02 + 1e-6
+    g.height2[:] = 0.0
+    g.core[r - 1:r + 2, c - 1:c + 2] = math.radians(50)
+    g.support[r - 1:r + 2, c - 1:c + 2] = math.radians(70)
+    assert abs(estimate(g, cfg, prior).pose[2] - math.radians(10)) < 1e-4
