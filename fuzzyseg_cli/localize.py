@@ -163,6 +163,7 @@ def readings(log: Log, use_laser: bool, use_sonar: bool, cycle_rate: float
 
 GAP_FACTOR = 1.5  # -, a pause between scans longer than this many scan periods is a gap
 UNSEEN_SCANS = 3  # -, unseen also needs this many median scan periods (or scans' travel)
+UNSEEN_STEP_PERCENTILE = 90  # %, the scans' travel counted in steps of this percentile
 
 
 def gap_cycles(scan_stamps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -364,12 +365,17 @@ class Localizer:
         n, cycles = readings(log, self.laser is not None, self.ring is not None,
                              self.config.grid.cycle_rate)
         if log.scans is not None and len(log.scans) > 2:
-            # unseen means a few scans' worth of time or travel without an applied observation
+            # unseen means a few scans' worth of time or travel without an applied observation;
+            # travel in long steps (the 90th percentile): a corrected CARMEN log scans every
+            # ~1 m while moving and often while standing, so its median step (Intel from scan
+            # 200: 0.30 m) made one ordinary 1 m step "unseen" (94 times) and the reacquiring
+            # that follows left 4 % of its cycles converged
             gcfg = self.config.grid
             _, odometer = interpolate_odometry(log.odom, log.scans.stamps_ns)
             self.unseen_limits = (
                 max(gcfg.unseen_time * 1e9, UNSEEN_SCANS * np.median(np.diff(log.scans.stamps_ns))),
-                max(gcfg.unseen_travel, UNSEEN_SCANS * float(np.median(np.diff(odometer)))))
+                max(gcfg.unseen_travel, UNSEEN_SCANS * float(np.percentile(
+                    np.diff(odometer), UNSEEN_STEP_PERCENTILE))))
         # /belief snapshots at most every snapshot_period, cropped, within snapshot_budget_mb
         recorder = RunRecorder(n, self.config.grid.snapshot_period, self.started,
                                self.config.grid.snapshot_budget_mb)
