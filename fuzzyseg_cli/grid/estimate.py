@@ -5,15 +5,19 @@ Never changes the belief.
 * Pose: centre of gravity (weights h, at each cell's mass position) of the region of
   highest possibility: the connected blob of cells with ``h ≥ peak_threshold · max h``
   holding the maximum; heading = circular mean of their trapezoid centres (weights h).
-  **Tracking** (with a ``prior``, the previous estimate moved by odometry): when that
-  pose lies more than ``track_radius`` from the prior or turned more than
-  ``track_angle_deg`` from it, and top cells within ``track_radius`` of the prior hold its
-  heading, the pose is the centre of gravity of those cells instead. Every top cell is
-  (nearly) fully possible, so this only breaks the tie a plateau leaves: along a
-  corridor, whose walls say nothing of the position along it nor of which way along it
-  the robot faces, the centre of the whole plateau can be metres from the robot (or
-  face backwards), while the pose the motion leads to is one of its points.
-  Reliability, convergence and box are unchanged: they still report the plateau.
+  **Tracking** (with a ``prior``, the previous estimate moved by odometry): the pose is
+  the prior-consistent hypothesis instead, the cells within ``track_radius`` of the prior
+  one of whose heading hypotheses reaches ``track_level`` of the peak with its core within
+  ``track_angle_deg`` of the prior's heading (``_tracked``): their centre of gravity, the
+  heading of each the core's nearest to the prior's. Along a corridor, whose walls say
+  nothing of the position along it nor of which way along it the robot faces, the centre
+  of the whole plateau can be metres from the robot (or face backwards), while the pose the
+  motion leads to is one of its points; and one update that lifts another place above the
+  prior's hypothesis does not move the estimate there while that hypothesis stands. Such a
+  cycle is not converged (two comparable hypotheses); with no prior-consistent cell left
+  the estimate jumps to the blob, not converged either (``_follow``). The loop gives no
+  prior while the observations stop fitting (lost): then the blob decides.
+  Reliability and box are unchanged: they still report the plateau.
 * Rival: the highest cell farther than ``rival_distance`` from that blob.
 * Reliability = ``(max h − max(max b, rival)) · min(1, peak_area_ref / blob area)``: high
   only when the blob clearly beats the bias and every other place, *and* is small.
