@@ -9,8 +9,11 @@ Never changes the belief.
   the prior-consistent hypothesis instead, the cells within ``track_radius`` of the prior
   one of whose heading hypotheses reaches ``track_level`` of the peak with its core within
   ``track_angle_deg`` of the prior's heading (``_tracked``): their centre of gravity, the
-  heading of each the core's nearest to the prior's. Along a corridor, whose walls say
-  nothing of the position along it nor of which way along it the robot faces, the centre
+  heading of each the core's nearest to the prior's. While the blob's pose agrees with the
+  prior (within ``track_radius``, heading within ``track_angle_deg``) the position is the
+  blob's, which does not lag along a plateau; the heading is always that hypothesis'.
+  Along a corridor, whose walls say nothing of the position along it nor of which way
+  along it the robot faces, the centre
   of the whole plateau can be metres from the robot (or face backwards), while the pose the
   motion leads to is one of its points; and one update that lifts another place above the
   prior's hypothesis does not move the estimate there while that hypothesis stands. Such a
@@ -204,9 +207,15 @@ def _follow(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray,
                        config.track_level * max(hmax, 1e-12), config.peak_threshold)
     if tracked is None:  # the belief left the tracked pose: no fix until it holds again
         return x, y, theta, False
-    x, y, theta, best = tracked
+    tx, ty, ttheta, best = tracked
+    # the blob agrees with the prior (within track_radius, heading within track_angle_deg):
+    # its position, which follows the observations without lagging along a plateau; the
+    # heading, and the position once the blob jumps away, are the prior's hypothesis'
+    if (math.hypot(x - prior[0], y - prior[1]) > config.track_radius
+            or abs(wrap_angle(theta - prior[2])) > math.radians(config.track_angle_deg)):
+        x, y = tx, ty
     # the prior's hypothesis still stands but another place beats it: two hypotheses
-    return x, y, theta, converged and best >= config.peak_threshold * hmax
+    return x, y, ttheta, converged and best >= config.peak_threshold * hmax
 
 
 def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None = None

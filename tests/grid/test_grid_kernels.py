@@ -240,11 +240,34 @@ def test_tracking_breaks_the_tie_of_a_corridor_plateau() -> None:
     for prior in ([1.05, 1.1, math.pi], [4.0, 3.0, 0.0]):  # not the plateau's hypothesis
         est = estimate(g, cfg, np.array(prior))
         assert np.allclose(est.pose, plain.pose) and not est.converged  # a jump: no fix
-    mid = estimate(g, cfg, np.array([1.05, 1.6, 0.0]))  # the top cells near the prior
-    near = ys[r0:r0 + 15][np.abs(ys[r0:r0 + 15] - 1.6) <= cfg.track_radius]
-    assert abs(mid.pose[1] - near.mean()) < 0.05
+    mid = estimate(g, cfg, np.array([1.05, 1.6, 0.0]))  # the blob agrees with the prior
+    assert np.allclose(mid.pose, plain.pose)
     off = dataclasses.replace(cfg, track_radius=0.0)
     assert np.allclose(estimate(g, off, np.array([1.05, 1.1, 0.0])).pose, plain.pose)
+
+
+def test_tracking_takes_the_blob_position_only_when_blob_and_prior_agree() -> None:
+    # a corridor plateau whose heading sets are wide (core 40° ± 40°): with the prior within
+    # track_radius of the plateau's centre and its heading within track_angle_deg of the
+    # blob's, the position is the blob's (no lag along the plateau) and the heading the
+    # prior's hypothesis'; with the prior's heading 40° off the blob's, both are the prior's
+    # hypothesis' (the cells near the prior)
+    cfg = GridConfig()
+    g = PossibilityGrid.ignorance(BOX, cfg)
+    r0, c = _peak(g, 1.05, 1.05, 0.0)
+    g.height[r0:r0 + 15, c] = 1.0
+    g.heading[r0:r0 + 15, c] = math.radians(40)
+    g.core[r0:r0 + 15, c] = math.radians(40)
+    g.support[r0:r0 + 15, c] = math.radians(50)
+    plain = estimate(g, cfg)
+    xs, ys = g.cell_centres()
+    agree = estimate(g, cfg, np.array([1.05, 1.6, 0.6]))
+    assert np.allclose(agree.pose[:2], plain.pose[:2])
+    assert abs(agree.pose[2] - 0.6) < 1e-4
+    turned = estimate(g, cfg, np.array([1.05, 1.6, 0.0]))
+    near = ys[r0:r0 + 15][np.abs(ys[r0:r0 + 15] - 1.6) <= cfg.track_radius]
+    assert abs(turned.pose[1] - near.mean()) < 0.05 and abs(plain.pose[1] - near.mean()) > 0.1
+    assert abs(turned.pose[2]) < 1e-4
 
 
 def test_short_segments_are_discounted() -> None:
