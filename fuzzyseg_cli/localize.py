@@ -163,6 +163,7 @@ def readings(log: Log, use_laser: bool, use_sonar: bool, cycle_rate: float
 
 GAP_FACTOR = 1.5  # -, a pause between scans longer than this many scan periods is a gap
 UNSEEN_SCANS = 3  # -, unseen also needs this many median scan periods (or scans' travel)
+UNSEEN_STEP_PERCENTILE = 90  # %, the scans' travel counted in steps of this percentile
 
 
 def gap_cycles(scan_stamps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -254,8 +255,11 @@ class Localizer:
             obs = self._apply_observations(r.odom)
             applied = self._applied  # observations applied this update
             # once a fix has been reported, the previous estimate moved by the odometry
-            # breaks the ties of a plateau (grid/estimate.py, "Tracking")
-            prior = compose(self._estimate.pose, pending) if self._tracking else None
+            # breaks the ties of a plateau and is kept while its hypothesis stands
+            # (grid/estimate.py, "Tracking"), unless observations stopped fitting (lost)
+            lost = sum(self._recent) > gcfg.lost_share * max(len(self._recent), 1)
+            prior = compose(self._estimate.pose, pending) if self._tracking and not lost \
+                else None
             self._ref = r.odom.copy()
             pending = np.zeros(3)
             est = estimate(self.grid, gcfg, prior)
@@ -264,7 +268,7 @@ class Localizer:
                 est = Estimate(est.pose, est.reliability, False, est.box_x, est.box_y,
                                est.box_theta)
             # observations that stopped fitting: not converged, whatever the blob looks like
-            if est.converged and sum(self._recent) > gcfg.lost_share * max(len(self._recent), 1):
+            if est.converged and lost:
                 est = Estimate(est.pose, est.reliability, False, est.box_x, est.box_y,
                                est.box_theta)
             if est.converged and gcfg.refine:  # sub-cell refinement (grid/refine.py)
@@ -361,12 +365,17 @@ class Localizer:
         n, cycles = readings(log, self.laser is not None, self.ring is not None,
                              self.config.grid.cycle_rate)
         if log.scans is not None and len(log.scans) > 2:
-            # unseen means a few scans' worth of time or travel without an applied observation
+            # unseen means a few scans' worth of time or travel without an applied observation;
+            # travel in long steps (the 90th percentile): a corrected CARMEN log scans every
+            # ~1 m while moving and often while standing, so its median step (Intel from scan
+            # 200: 0.30 m) made one ordinary 1 m step "unseen" (94 times) and the reacquiring
+            # that follows left 4 % of its cycles converged
             gcfg = self.config.grid
             _, odometer = interpolate_odometry(log.odom, log.scans.stamps_ns)
             self.unseen_limits = (
                 max(gcfg.unseen_time * 1e9, UNSEEN_SCANS * np.median(np.diff(log.scans.stamps_ns))),
-                max(gcfg.unseen_travel, UNSEEN_SCANS * float(np.median(np.diff(odometer)))))
+                max(gcfg.unseen_travel, UNSEEN_SCANS * float(np.percentile(
+                    np.diff(odometer), UNSEEN_STEP_PERCENTILE))))
         # /belief snapshots at most every snapshot_period, cropped, within snapshot_budget_mb
         recorder = RunRecorder(n, self.config.grid.snapshot_period, self.started,
                                self.config.grid.snapshot_budget_mb)

@@ -5,15 +5,22 @@ Never changes the belief.
 * Pose: centre of gravity (weights h, at each cell's mass position) of the region of
   highest possibility: the connected blob of cells with ``h ≥ peak_threshold · max h``
   holding the maximum; heading = circular mean of their trapezoid centres (weights h).
-  **Tracking** (with a ``prior``, the previous estimate moved by odometry): when that
-  pose lies more than ``track_radius`` from the prior or turned more than
-  ``track_angle_deg`` from it, and top cells within ``track_radius`` of the prior hold its
-  heading, the pose is the centre of gravity of those cells instead. Every top cell is
-  (nearly) fully possible, so this only breaks the tie a plateau leaves: along a
-  corridor, whose walls say nothing of the position along it nor of which way along it
-  the robot faces, the centre of the whole plateau can be metres from the robot (or
-  face backwards), while the pose the motion leads to is one of its points.
-  Reliability, convergence and box are unchanged: they still report the plateau.
+  **Tracking** (with a ``prior``, the previous estimate moved by odometry): the pose is
+  the prior-consistent hypothesis instead, the cells within ``track_radius`` of the prior
+  one of whose heading hypotheses reaches ``track_level`` of the peak with its core within
+  ``track_angle_deg`` of the prior's heading (``_tracked``): their centre of gravity, the
+  heading of each the core's nearest to the prior's. While the blob's pose agrees with the
+  prior (within ``track_radius``, heading within ``track_angle_deg``) the position is the
+  blob's, which does not lag along a plateau; the heading is always that hypothesis'.
+  Along a corridor, whose walls say nothing of the position along it nor of which way
+  along it the robot faces, the centre
+  of the whole plateau can be metres from the robot (or face backwards), while the pose the
+  motion leads to is one of its points; and one update that lifts another place above the
+  prior's hypothesis does not move the estimate there while that hypothesis stands. Such a
+  cycle is not converged (two comparable hypotheses); with no prior-consistent cell left
+  the estimate jumps to the blob, not converged either (``_follow``). The loop gives no
+  prior while the observations stop fitting (lost): then the blob decides.
+  Reliability and box are unchanged: they still report the plateau.
 * Rival: the highest cell farther than ``rival_distance`` from that blob.
 * Reliability = ``(max h − max(max b, rival)) · min(1, peak_area_ref / blob area)``: high
   only when the blob clearly beats the bias and every other place, *and* is small.
@@ -139,27 +146,76 @@ def _centre(grid: PossibilityGrid, rr: np.ndarray, cc: np.ndarray, px: np.ndarra
     return x, y, float(math.atan2((wt * np.sin(th)).sum(), (wt * np.cos(th)).sum()))
 
 
-def _tracked(grid: PossibilityGrid, top: np.ndarray, prior: np.ndarray, radius: float,
-             level: float = 2.0) -> tuple[float, float, float] | None:
-    """Centre of gravity ``(x, y, θ)`` of the top cells within ``radius`` [m] of ``prior``
-    whose heading trapezoid holds the prior's heading, or None when there are none."""
+def _toward(centre: np.ndarray, core: np.ndarray, ref: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per heading set (centre, core half-width) [rad]: the fully possible heading nearest
+    ``ref`` (``ref`` clamped into the core) and how far ``ref`` lies outside the core."""
+    off = wrap_angle(ref - centre)
+    inside = np.clip(off, -core, core)
+    return centre + inside, np.abs(off - inside)
+
+
+def _tracked(grid: PossibilityGrid, prior: np.ndarray, radius: float, angle: float,
+             level: float, top_share: float) -> tuple[float, float, float, float] | None:
+    """The prior-consistent hypothesis: ``(x, y, θ, height)`` of the cells within ``radius``
+    [m] of ``prior`` one of whose heading hypotheses reaches ``level`` and has its core
+    within ``angle`` [rad] of the prior's heading; None when there are none.
+
+    Per cell the hypothesis used is the highest such one, and its heading the fully
+    possible one nearest the prior's (a core holding the prior's heading gives it: the tie
+    broken as along a plateau). The pose is the centre of gravity (weights: that
+    hypothesis' height) of the cells reaching ``top_share`` of the highest of them, the
+    heading the circular mean of theirs, ``height`` that highest height."""
     rows, cols = grid.shape
     r = int(math.ceil(radius / grid.cell_size))
     pr, pc = grid.cell_of(prior[0], prior[1])
     r0, r1, c0, c1 = max(0, pr - r), min(rows, pr + r + 1), max(0, pc - r), min(cols, pc + r + 1)
     if r0 >= r1 or c0 >= c1:
         return None
-    rr, cc = np.nonzero(top[r0:r1, c0:c1])
+    rr, cc = np.nonzero((grid.height[r0:r1, c0:c1] >= level)
+                        | (grid.height2[r0:r1, c0:c1] >= level))
+    if len(rr) == 0:
+        return None
     rr, cc = rr + r0, cc + c0
+    ref = float(prior[2])
+    th1, out1 = _toward(grid.heading[rr, cc].astype(float),
+                        np.minimum(grid.core[rr, cc], math.pi).astype(float), ref)
+    th2, out2 = _toward(grid.heading2[rr, cc].astype(float),
+                        np.minimum(grid.core2[rr, cc], math.pi).astype(float), ref)
+    w1 = np.where(out1 <= angle, grid.height[rr, cc], 0.0).astype(float)
+    w2 = np.where(out2 <= angle, grid.height2[rr, cc], 0.0).astype(float)
+    second = w2 > w1
+    w = np.where(second, w2, w1)
+    th = np.where(second, th2, th1)
     px, py = _mass_positions(grid, rr, cc)
-    off = np.abs(wrap_angle(grid.heading[rr, cc].astype(float) - prior[2]))
-    holds = (grid.core[rr, cc] >= FULL) | (off <= grid.support[rr, cc])
-    off2 = np.abs(wrap_angle(grid.heading2[rr, cc].astype(float) - prior[2]))
-    holds |= (grid.height2[rr, cc] >= level) & (off2 <= grid.support2[rr, cc])
-    near = (np.hypot(px - prior[0], py - prior[1]) <= radius) & holds
+    near = (np.hypot(px - prior[0], py - prior[1]) <= radius) & (w >= level)
     if not near.any():
         return None
-    return _centre(grid, rr[near], cc[near], px[near], py[near], float(prior[2]), level)
+    best = float(w[near].max())
+    keep = near & (w >= top_share * best)
+    w, px, py, th = w[keep], px[keep], py[keep], th[keep]
+    x, y = float((w * px).sum() / w.sum()), float((w * py).sum() / w.sum())
+    return x, y, float(math.atan2((w * np.sin(th)).sum(), (w * np.cos(th)).sum())), best
+
+
+def _follow(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray,
+            pose: tuple[float, float, float], converged: bool, hmax: float
+            ) -> tuple[float, float, float, bool]:
+    """Tracking (module docstring): the pose ``(x, y, θ)`` and converged flag once the
+    previous estimate moved by odometry, ``prior``, is known, given the blob's ``pose``."""
+    x, y, theta = pose
+    tracked = _tracked(grid, prior, config.track_radius, math.radians(config.track_angle_deg),
+                       config.track_level * max(hmax, 1e-12), config.peak_threshold)
+    if tracked is None:  # the belief left the tracked pose: no fix until it holds again
+        return x, y, theta, False
+    tx, ty, ttheta, best = tracked
+    # the blob agrees with the prior (within track_radius, heading within track_angle_deg):
+    # its position, which follows the observations without lagging along a plateau; the
+    # heading, and the position once the blob jumps away, are the prior's hypothesis'
+    if (math.hypot(x - prior[0], y - prior[1]) > config.track_radius
+            or abs(wrap_angle(theta - prior[2])) > math.radians(config.track_angle_deg)):
+        x, y = tx, ty
+    # the prior's hypothesis still stands but another place beats it: two hypotheses
+    return x, y, ttheta, converged and best >= config.peak_threshold * hmax
 
 
 @njit(cache=True)
@@ -320,12 +376,8 @@ def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None
         half = np.where(k >= FULL, FULL, s - alpha * (s - k))
         box_t = heading_interval(np.concatenate([grid.heading[hr, hc], grid.heading2[hr2, hc2]]
                                                 ).astype(float), half)
-    if (prior is not None and config.track_radius > 0
-            and (math.hypot(x - prior[0], y - prior[1]) > config.track_radius
-                 or abs(wrap_angle(theta - prior[2])) > math.radians(config.track_angle_deg))):
-        top = h >= level
-        tracked = _tracked(grid, top, np.asarray(prior, float), config.track_radius, level)
-        if tracked is not None:
-            x, y, theta = tracked
+    if prior is not None and config.track_radius > 0:
+        x, y, theta, converged = _follow(grid, config, np.asarray(prior, float), (x, y, theta),
+                                         converged, hmax)
     return Estimate(np.array([x, y, theta]), float(min(reliability, 1.0)), converged, box_x,
                     box_y, np.array(box_t, float))

@@ -237,10 +237,37 @@ def test_tracking_breaks_the_tie_of_a_corridor_plateau() -> None:
     assert (tracked.reliability, tracked.converged) == (plain.reliability, plain.converged)
     assert np.array_equal(tracked.box_x, plain.box_x)
     assert np.array_equal(tracked.box_y, plain.box_y)
-    for prior in ([1.05, 1.1, math.pi], [4.0, 3.0, 0.0], [1.05, 1.6, 0.0]):
-        assert np.allclose(estimate(g, cfg, np.array(prior)).pose, plain.pose)
+    for prior in ([1.05, 1.1, math.pi], [4.0, 3.0, 0.0]):  # not the plateau's hypothesis
+        est = estimate(g, cfg, np.array(prior))
+        assert np.allclose(est.pose, plain.pose) and not est.converged  # a jump: no fix
+    mid = estimate(g, cfg, np.array([1.05, 1.6, 0.0]))  # the blob agrees with the prior
+    assert np.allclose(mid.pose, plain.pose)
     off = dataclasses.replace(cfg, track_radius=0.0)
     assert np.allclose(estimate(g, off, np.array([1.05, 1.1, 0.0])).pose, plain.pose)
+
+
+def test_tracking_takes_the_blob_position_only_when_blob_and_prior_agree() -> None:
+    # a corridor plateau whose heading sets are wide (core 40° ± 40°): with the prior within
+    # track_radius of the plateau's centre and its heading within track_angle_deg of the
+    # blob's, the position is the blob's (no lag along the plateau) and the heading the
+    # prior's hypothesis'; with the prior's heading 40° off the blob's, both are the prior's
+    # hypothesis' (the cells near the prior)
+    cfg = GridConfig()
+    g = PossibilityGrid.ignorance(BOX, cfg)
+    r0, c = _peak(g, 1.05, 1.05, 0.0)
+    g.height[r0:r0 + 15, c] = 1.0
+    g.heading[r0:r0 + 15, c] = math.radians(40)
+    g.core[r0:r0 + 15, c] = math.radians(40)
+    g.support[r0:r0 + 15, c] = math.radians(50)
+    plain = estimate(g, cfg)
+    xs, ys = g.cell_centres()
+    agree = estimate(g, cfg, np.array([1.05, 1.6, 0.6]))
+    assert np.allclose(agree.pose[:2], plain.pose[:2])
+    assert abs(agree.pose[2] - 0.6) < 1e-4
+    turned = estimate(g, cfg, np.array([1.05, 1.6, 0.0]))
+    near = ys[r0:r0 + 15][np.abs(ys[r0:r0 + 15] - 1.6) <= cfg.track_radius]
+    assert abs(turned.pose[1] - near.mean()) < 0.05 and abs(plain.pose[1] - near.mean()) > 0.1
+    assert abs(turned.pose[2]) < 1e-4
 
 
 def test_short_segments_are_discounted() -> None:
@@ -289,5 +316,60 @@ def test_tracking_keeps_the_direction_the_robot_was_going() -> None:
     tracked = estimate(g, cfg, np.array([2.05, 2.05, 0.03]))
     assert abs(tracked.pose[2]) < 0.05
     assert math.hypot(tracked.pose[0] - 2.05, tracked.pose[1] - 2.05) < 0.1
-    loose = dataclasses.replace(cfg, track_angle_deg=190.0)  # turning never counts
-    assert np.allclose(estimate(g, loose, np.array([2.05, 2.05, 0.03])).pose, plain.pose)
+    back = estimate(g, cfg, np.array([2.05, 2.05, math.pi - 0.03]))  # and -x when going -x
+    assert abs(abs(back.pose[2]) - math.pi) < 0.05
+
+
+def _blob(grid: PossibilityGrid, x: float, y: float, theta: float, height: float) -> None:
+    """A 3 × 3 blob of cells at (x, y) facing ``theta`` with sharp heading sets."""
+    r, c = grid.cell_of(x, y)
+    grid.height[r - 1:r + 2, c - 1:c + 2] = height
+    grid.heading[r - 1:r + 2, c - 1:c + 2] = theta
+    grid.core[r - 1:r + 2, c - 1:c + 2] = 0.02
+    grid.support[r - 1:r + 2, c - 1:c + 2] = 0.05
+
+
+def test_tracking_holds_the_prior_hypothesis_against_a_higher_distant_one() -> None:
+    # while tracking, a compact blob 3 m away turned 90° beats the blob at the prior (0.6 of
+    # it): the estimate stays at the prior's hypothesis and is not converged (two comparable
+    # hypotheses); with the prior's hypothesis gone too low it jumps, still not converged
+    cfg = GridConfig()
+    g = PossibilityGrid.ignorance(BOX, cfg)
+    _peak(g, 1.05, 1.05, 0.0)
+    g.height[:] = 1e-6
+    _blob(g, 4.05, 2.55, math.pi / 2, 1.0)
+    assert estimate(g, cfg).converged  # alone, the distant blob is a fix
+    _blob(g, 1.05, 1.05, 0.0, 0.6)
+    prior = np.array([1.1, 1.0, 0.02])
+    est = estimate(g, cfg, prior)
+    assert math.hypot(est.pose[0] - 1.05, est.pose[1] - 1.05) < 0.05
+    assert abs(est.pose[2]) <= 0.02 + 1e-6  # the prior's heading, within the core
+    assert not est.converged
+    _blob(g, 1.05, 1.05, 0.0, 0.05)  # below track_level: the prior's hypothesis is gone
+    est = estimate(g, cfg, prior)
+    assert math.hypot(est.pose[0] - 4.05, est.pose[1] - 2.55) < 0.05
+    assert not est.converged
+
+
+def test_tracking_takes_the_heading_of_the_prior_hypothesis() -> None:
+    # cells at the prior facing 60° away (sharp sets) are not the prior's hypothesis: no fix;
+    # a second hypothesis there facing -2° is, and gives its heading; a wide core reaching
+    # to 10° of the prior's heading gives the core's heading nearest the prior's
+    cfg = GridConfig()
+    g = PossibilityGrid.ignorance(BOX, cfg)
+    _peak(g, 2.05, 2.05, 0.0)
+    g.height[:] = 1e-6
+    _blob(g, 2.05, 2.05, math.radians(60), 1.0)
+    prior = np.array([2.05, 2.05, 0.0])
+    assert not estimate(g, cfg, prior).converged
+    r, c = g.cell_of(2.05, 2.05)
+    g.height2[r - 1:r + 2, c - 1:c + 2] = 0.9
+    g.heading2[r - 1:r + 2, c - 1:c + 2] = math.radians(-2)
+    g.core2[r - 1:r + 2, c - 1:c + 2] = 0.02
+    g.support2[r - 1:r + 2, c - 1:c + 2] = 0.05
+    est = estimate(g, cfg, prior)
+    assert abs(est.pose[2] - math.radians(-2)) < 0.02 + 1e-6
+    g.height2[:] = 0.0
+    g.core[r - 1:r + 2, c - 1:c + 2] = math.radians(50)
+    g.support[r - 1:r + 2, c - 1:c + 2] = math.radians(70)
+    assert abs(estimate(g, cfg, prior).pose[2] - math.radians(10)) < 1e-4
