@@ -43,12 +43,10 @@ if TYPE_CHECKING:
     from fuzzyseg_cli.records import Log, RunInfo
 
 ROOT = Path(__file__).resolve().parents[1]
-CONFIGS = ROOT / "docs" / "configs"
 INTEL_LOG = "carmen/intel-corrected.log.gz"
 OLIN_MCAP = "ros2/olin-mac-first-floor"
 OLIN_DB3 = "ros2/olin-mac-first-floor-db3"
 OLIN_MAP = "maps/mac_1st_floor_final.yaml"
-OLIN_CONFIG = CONFIGS / "olin.toml"
 
 
 def datasets_dir() -> Path | None:
