@@ -471,9 +471,9 @@ def render(rows: list[dict], mrpt_cpu: dict[str, float], meta: dict,
         f"Written by `python -m benchmarks.bench_peer {meta['argv']}` on {meta['date']} "
         f"({meta['machine']}); every figure below was measured by that run. "
         f"{meta['runs']} repetitions per tool, interleaved (fuzzyseg laser, fuzzyseg laser + "
-        "sonar, MRPT, then again). **The machine was shared with other engineers' jobs "
-        "during the run, so absolute timings are disturbed (treat them as ±30 %); the runs "
-        "are interleaved so that the ratios suffer less.**\n",
+        "sonar, MRPT, then again), so that other load on the machine disturbs the ratios "
+        f"less than the absolute timings. Load average when it ended: {os.getloadavg()[1]:.1f} "
+        "over the last 5 minutes.\n",
         f"fuzzyseg {meta['fuzzyseg']}; MRPT {meta['mrpt']}.\n",
         "## Results\n",
         table(rows, mrpt_cpu, mrpt_locked_cpu),
@@ -581,7 +581,7 @@ def main(argv: list[str] | None = None) -> int:
         mrpt_version = f"mrpt-apps {out.stdout.strip() or '?'}"
     meta = {"argv": " ".join(argv if argv is not None else sys.argv[1:]),
             "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-            "machine": f"{os.cpu_count()} cores, shared", "runs": args.runs,
+            "machine": f"{os.cpu_count()} cores", "runs": args.runs,
             "fuzzyseg": __version__, "mrpt": mrpt_version, "commands": commands, "notes": notes,
             "note": args.note}
     text = table(rows, mrpt_cpu, mrpt_locked_cpu)

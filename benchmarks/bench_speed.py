@@ -115,9 +115,10 @@ def main(argv: list[str] | None = None) -> int:
     print(text)
     doc = ["# Speed and memory of `fuzzyseg localize`\n",
            f"Written by `python -m benchmarks.bench_speed {' '.join(argv or sys.argv[1:])}` on "
-           f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {os.cpu_count()} cores "
-           "**shared with other engineers' jobs during the run**, so absolute timings are "
-           "disturbed (±30 % or worse). Simulated logs, seed 1, laser + sonar, default "
+           f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; {os.cpu_count()} cores, "
+           f"load average {os.getloadavg()[1]:.1f} over the last 5 minutes when it ended (above "
+           "about 1, other jobs were running and absolute timings are disturbed). Simulated "
+           "logs, seed 1, laser + sonar, default "
            "outputs, warm cache; CPU and max RSS of the whole process (`os.wait4`); per-cycle "
            "figures from the run's own record.\n", text]
     Path(args.out).write_text("\n".join(doc))

@@ -53,12 +53,15 @@ def run_one(world: str, seed: int, duration: float, belief: str = "hypotheses") 
     cfg.grid = dataclasses.replace(cfg.grid, belief=belief)
     log = simulate(load_world(world), cfg.sim, world_name=world)
     name = f"{world}-seed{seed}" + ("" if belief == "hypotheses" else f"-{belief}-belief")
-    write_log(LOGS / f"{name}.mcap", log)
+    source = LOGS / f"{name}.mcap"
+    write_log(source, log)
     run = localize(log, log.line_map, cfg, ("laser", "sonar"))
     run.name = name
     out = LOGS / f"{name}.localized.mcap"
     run.run_info.source = f"{name}.mcap"
-    write_results(out, run)
+    # as `fuzzyseg localize` writes them: /tf and the log's scans copied in (the report's
+    # scan fit is scored on them)
+    write_results(out, run, odom=log.odom, inputs=source)
     return str(out)
 
 
