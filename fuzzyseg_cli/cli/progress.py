@@ -51,10 +51,15 @@ def first_delay() -> float:
     """How long a new reporter stays silent: in a process started just now (the ``fuzzyseg``
     command), until ``FIRST_SINCE_START`` s after its start, so that the interpreter's own
     start-up counts; otherwise (the CLI called in a long-lived process) ``FIRST``."""
+    age = _fresh_age()
+    return FIRST if age is None else max(FIRST_MIN, FIRST_SINCE_START - age)
+
+
+def _fresh_age() -> float | None:
+    """The process's age [s] when it started just now (under 2 s: the ``fuzzyseg``
+    command), else ``None`` (unknown, or the CLI called in a long-lived process)."""
     age = process_age()
-    if age is None or not 0.0 <= age < 2.0:
-        return FIRST
-    return max(FIRST_MIN, FIRST_SINCE_START - age)
+    return age if age is not None and 0.0 <= age < 2.0 else None
 
 
 class Progress:
@@ -72,8 +77,8 @@ class Progress:
         # by default the silence also lasts until the process has done FIRST_CPU s of work
         # (a machine shared with other jobs stretches the wall time of a quick refusal)
         self._cpu_first = FIRST_CPU if first is None else 0.0
-        self._cpu0 = 0.0 if first is None and process_age() is not None and \
-            process_age() < 2.0 else time.process_time()
+        # ... counted from the process's start when it started just now, else from here
+        self._cpu0 = 0.0 if first is None and _fresh_age() is not None else time.process_time()
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._phase = phase

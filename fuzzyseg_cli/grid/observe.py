@@ -138,6 +138,56 @@ class SensorModel:
 
 
 @njit(cache=True)
+def _bin_rays(nbins: int) -> tuple[float, np.ndarray, np.ndarray]:
+    """The bin width [rad] and the unit vectors (cos, sin) of the ``nbins`` bin rays, bin
+    ``b`` at heading ``-π + (b + ½)·width``."""
+    step = 2.0 * math.pi / nbins
+    cosb = np.empty(nbins)
+    sinb = np.empty(nbins)
+    for b in range(nbins):
+        cosb[b] = math.cos(-math.pi + (b + 0.5) * step)
+        sinb[b] = math.sin(-math.pi + (b + 0.5) * step)
+    return step, cosb, sinb
+
+
+@njit(cache=True)
+def _cast(k: int, cx: float, cy: float, starts: np.ndarray, ends: np.ndarray, is_target: bool,
+          max_range: float, zlim2: float, step: float, cosb: np.ndarray, sinb: np.ndarray,
+          zbuf: np.ndarray, zk: np.ndarray, owner: np.ndarray) -> None:
+    """Segment ``k`` against the bin rays from (cx, cy): where it is hit nearer than
+    ``zbuf`` (at a tie, by the lower segment index), it becomes the bin's first hit:
+    ``owner`` = k for a target within ``max_range``, -2 for an occluder. A segment whose
+    closest point lies beyond ``max_range`` or beyond ``sqrt(zlim2)`` is skipped."""
+    nbins = len(zbuf)
+    ax, ay = starts[k, 0] - cx, starts[k, 1] - cy
+    ex, ey = ends[k, 0] - starts[k, 0], ends[k, 1] - starts[k, 1]
+    ll = ex * ex + ey * ey
+    u = 0.0 if ll <= 0 else min(max(-(ax * ex + ay * ey) / ll, 0.0), 1.0)
+    qx, qy = ax + u * ex, ay + u * ey
+    if qx * qx + qy * qy > max_range * max_range or qx * qx + qy * qy > zlim2:
+        return
+    a0 = math.atan2(ay, ax)
+    a1 = math.atan2(ay + ey, ax + ex)
+    span = wrap(a1 - a0)
+    lo = a0 if span >= 0 else a1
+    width = abs(span)
+    b0 = int(math.ceil((lo + math.pi) / step - 0.5))
+    b1 = int(math.floor((lo + width + math.pi) / step - 0.5))
+    num = ax * ey - ay * ex
+    for bb in range(b0, b1 + 1):
+        b = bb % nbins
+        den = cosb[b] * ey - sinb[b] * ex
+        if abs(den) < 1e-12:
+            continue
+        t = num / den
+        if t <= 0 or t > zbuf[b] or (t == zbuf[b] and k > zk[b]):
+            continue
+        zbuf[b] = t
+        zk[b] = k
+        owner[b] = k if (is_target and t <= max_range) else -2
+
+
+@njit(cache=True)
 def _visibility(x0: float, y0: float, cs: float, rows: int, cols: int, starts: np.ndarray,
                 ends: np.ndarray, occluder: np.ndarray, target: np.ndarray, max_range: float,
                 nbins: int, cap: int) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -148,14 +198,10 @@ def _visibility(x0: float, y0: float, cs: float, rows: int, cols: int, starts: n
     out_seg = np.empty(cap, np.int32)
     n = 0
     zbuf = np.empty(nbins)
+    zk = np.empty(nbins, np.int64)
     owner = np.empty(nbins, np.int32)
     seen = np.zeros(n_seg, np.bool_)
-    step = 2.0 * math.pi / nbins
-    cosb = np.empty(nbins)
-    sinb = np.empty(nbins)
-    for b in range(nbins):
-        cosb[b] = math.cos(-math.pi + (b + 0.5) * step)
-        sinb[b] = math.sin(-math.pi + (b + 0.5) * step)
+    step, cosb, sinb = _bin_rays(nbins)
     use = np.zeros(n_seg, np.bool_)
     for k in range(n_seg):
         use[k] = occluder[k] or target[k]
@@ -165,35 +211,11 @@ def _visibility(x0: float, y0: float, cs: float, rows: int, cols: int, starts: n
             cx = x0 + (c + 0.5) * cs
             zbuf[:] = np.inf
             owner[:] = -1
+            zk[:] = n_seg
             for k in range(n_seg):
-                if not use[k]:
-                    continue
-                ax, ay = starts[k, 0] - cx, starts[k, 1] - cy
-                ex, ey = ends[k, 0] - starts[k, 0], ends[k, 1] - starts[k, 1]
-                ll = ex * ex + ey * ey
-                u = 0.0 if ll <= 0 else min(max(-(ax * ex + ay * ey) / ll, 0.0), 1.0)
-                qx, qy = ax + u * ex, ay + u * ey
-                if qx * qx + qy * qy > max_range * max_range:
-                    continue
-                a0 = math.atan2(ay, ax)
-                a1 = math.atan2(ay + ey, ax + ex)
-                span = wrap(a1 - a0)
-                lo = a0 if span >= 0 else a1
-                width = abs(span)
-                b0 = int(math.ceil((lo + math.pi) / step - 0.5))
-                b1 = int(math.floor((lo + width + math.pi) / step - 0.5))
-                num = ax * ey - ay * ex
-                tk = target[k]
-                for bb in range(b0, b1 + 1):
-                    b = bb % nbins
-                    den = cosb[b] * ey - sinb[b] * ex
-                    if abs(den) < 1e-12:
-                        continue
-                    t = num / den
-                    if t <= 0 or t >= zbuf[b]:
-                        continue
-                    zbuf[b] = t
-                    owner[b] = k if (tk and t <= max_range) else -2
+                if use[k]:
+                    _cast(k, cx, cy, starts, ends, target[k], max_range, np.inf, step, cosb,
+                          sinb, zbuf, zk, owner)
             for b in range(nbins):
                 k = owner[b]
                 if k >= 0 and not seen[k]:
@@ -290,12 +312,7 @@ def _visibility_buckets(x0: float, y0: float, cs: float, rows: int, cols: int,
     owner = np.empty(nbins, np.int32)
     seen = np.zeros(n_seg, np.bool_)
     done = np.full(n_seg, -1, np.int64)
-    step = 2.0 * math.pi / nbins
-    cosb = np.empty(nbins)
-    sinb = np.empty(nbins)
-    for b in range(nbins):
-        cosb[b] = math.cos(-math.pi + (b + 0.5) * step)
-        sinb[b] = math.sin(-math.pi + (b + 0.5) * step)
+    step, cosb, sinb = _bin_rays(nbins)
     max_ring = max(b_rows, b_cols)
     for r in range(rows):
         cy = y0 + (r + 0.5) * cs
@@ -354,35 +371,8 @@ def _visibility_buckets(x0: float, y0: float, cs: float, rows: int, cols: int,
                             if done[k] == cell_id:
                                 continue
                             done[k] = cell_id
-                            ax, ay = starts[k, 0] - cx, starts[k, 1] - cy
-                            ex, ey = ends[k, 0] - starts[k, 0], ends[k, 1] - starts[k, 1]
-                            ll = ex * ex + ey * ey
-                            u = 0.0 if ll <= 0 else min(max(-(ax * ex + ay * ey) / ll, 0.0), 1.0)
-                            qx, qy = ax + u * ex, ay + u * ey
-                            if qx * qx + qy * qy > max_range * max_range:
-                                continue
-                            if qx * qx + qy * qy > zlim2:
-                                continue
-                            a0 = math.atan2(ay, ax)
-                            a1 = math.atan2(ay + ey, ax + ex)
-                            span = wrap(a1 - a0)
-                            lo = a0 if span >= 0 else a1
-                            width = abs(span)
-                            b0 = int(math.ceil((lo + math.pi) / step - 0.5))
-                            b1 = int(math.floor((lo + width + math.pi) / step - 0.5))
-                            num = ax * ey - ay * ex
-                            tk = target[k]
-                            for bb in range(b0, b1 + 1):
-                                b = bb % nbins
-                                den = cosb[b] * ey - sinb[b] * ex
-                                if abs(den) < 1e-12:
-                                    continue
-                                t = num / den
-                                if t <= 0 or t > zbuf[b] or (t == zbuf[b] and k > zk[b]):
-                                    continue
-                                zbuf[b] = t
-                                zk[b] = k
-                                owner[b] = k if (tk and t <= max_range) else -2
+                            _cast(k, cx, cy, starts, ends, target[k], max_range, zlim2,
+                                  step, cosb, sinb, zbuf, zk, owner)
             for b in range(nbins):
                 k = owner[b]
                 if k >= 0 and not seen[k]:

@@ -37,6 +37,7 @@ from scipy import ndimage
 from fuzzyseg_cli.config import GridConfig
 from fuzzyseg_cli.geometry import wrap_angle
 from fuzzyseg_cli.grid.belief import FULL, PossibilityGrid
+from fuzzyseg_cli.grid.estimate import _follow  # the package's tracking rule (see estimate())
 
 _BINS = 720  # heading bins of the box's interval (0.5°)
 
@@ -137,32 +138,6 @@ def _centre(grid: PossibilityGrid, rr: np.ndarray, cc: np.ndarray, px: np.ndarra
     if wt.sum() <= 0:
         return x, y, theta_if_vague
     return x, y, float(math.atan2((wt * np.sin(th)).sum(), (wt * np.cos(th)).sum()))
-
-
-def _tracked(grid: PossibilityGrid, top: np.ndarray, prior: np.ndarray, radius: float,
-             level: float = 2.0) -> tuple[float, float, float] | None:
-    """Centre of gravity ``(x, y, θ)`` of the top cells within ``radius`` [m] of ``prior``
-    whose heading trapezoid holds the prior's heading, or None when there are none."""
-    rows, cols = grid.shape
-    r = int(math.ceil(radius / grid.cell_size))
-    pr, pc = grid.cell_of(prior[0], prior[1])
-    r0, r1, c0, c1 = max(0, pr - r), min(rows, pr + r + 1), max(0, pc - r), min(cols, pc + r + 1)
-    if r0 >= r1 or c0 >= c1:
-        return None
-    rr, cc = np.nonzero(top[r0:r1, c0:c1])
-    rr, cc = rr + r0, cc + c0
-    px, py = _mass_positions(grid, rr, cc)
-    off = np.abs(wrap_angle(grid.heading[rr, cc].astype(float) - prior[2]))
-    holds = (grid.core[rr, cc] >= FULL) | (off <= grid.support[rr, cc])
-    off2 = np.abs(wrap_angle(grid.heading2[rr, cc].astype(float) - prior[2]))
-    holds |= (grid.height2[rr, cc] >= level) & (off2 <= grid.support2[rr, cc])
-    near = (np.hypot(px - prior[0], py - prior[1]) <= radius) & holds
-    if not near.any():
-        return None
-    return _centre(grid, rr[near], cc[near], px[near], py[near], float(prior[2]), level)
-
-
-from fuzzyseg_cli.grid.estimate import _follow  # noqa: E402
 
 
 def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None = None
