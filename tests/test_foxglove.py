@@ -156,7 +156,8 @@ def test_files_pass_mcap_doctor(files):
 
 @pytest.fixture(scope="module")
 def foxglove(tmp_path_factory):
-    """Foxglove's decoders (a copy of ../shared/tools/foxglove-decode, installed offline)."""
+    """Foxglove's decoders (a copy of ../shared/tools/foxglove-decode), installed offline, or
+    from the registry when the npm cache is empty."""
     node, npm = shutil.which("node"), shutil.which("npm")
     if not (node and npm and (FOXGLOVE / "decode.js").is_file()):
         pytest.skip("node, npm or ../shared/tools/foxglove-decode not available")
@@ -164,8 +165,11 @@ def foxglove(tmp_path_factory):
     shutil.copytree(FOXGLOVE, d, ignore=shutil.ignore_patterns("node_modules"))
     proc = subprocess.run([npm, "ci", "--silent", "--offline"], cwd=d, capture_output=True,
                           text=True, timeout=300)
+    if proc.returncode != 0:  # an empty npm cache (a fresh machine): fetch the locked versions
+        proc = subprocess.run([npm, "ci", "--silent"], cwd=d, capture_output=True, text=True,
+                              timeout=300)
     if proc.returncode != 0:
-        pytest.skip(f"npm ci --offline failed: {proc.stderr[-200:]}")
+        pytest.skip(f"npm ci failed (offline, then from the registry): {proc.stderr[-200:]}")
     return [node, str(d / "decode.js")]
 
 
