@@ -213,6 +213,7 @@ def configure(use_cache: bool = True) -> Path | None:
     """
     global _enabled
     _enabled = bool(use_cache) and enabled()
+    preload_blas_table()
     if os.environ.get("NUMBA_CACHE_DIR") and _enabled:
         return Path(os.environ["NUMBA_CACHE_DIR"])
     d = numba_dir()
@@ -221,6 +222,44 @@ def configure(use_cache: bool = True) -> Path | None:
         atexit.register(shutil.rmtree, d, ignore_errors=True)
     os.environ["NUMBA_CACHE_DIR"] = str(d)
     return d
+
+
+def preload_blas_table() -> bool:
+    """Load ``scipy.linalg.cython_blas`` (the BLAS function table, a small extension module)
+    without running ``scipy.linalg``'s ``__init__``; True when it was loaded here.
+
+    numba's first use of its cache (the first kernel call of a process) checks that BLAS is
+    there with ``import scipy.linalg.cython_blas``, which imports all of ``scipy.linalg``
+    (about 0.2-0.4 s CPU) although no fuzzyseg kernel calls BLAS. The module found in
+    ``sys.modules`` satisfies that check; a later real ``import scipy.linalg`` uses the same
+    module. Nothing happens when ``scipy.linalg`` is imported already or the file is not found.
+    """
+    import importlib.machinery
+    import importlib.util
+    import sys
+
+    name = "scipy.linalg.cython_blas"
+    if "scipy.linalg" in sys.modules or name in sys.modules:
+        return False
+    try:
+        spec = importlib.util.find_spec("scipy")
+        folders = list(spec.submodule_search_locations or []) if spec is not None else []
+        for folder in folders:
+            for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+                path = Path(folder) / "linalg" / f"cython_blas{suffix}"
+                if path.is_file():
+                    ext = importlib.util.spec_from_file_location(name, path)
+                    module = importlib.util.module_from_spec(ext)
+                    sys.modules[name] = module
+                    try:
+                        ext.loader.exec_module(module)
+                    except BaseException:
+                        del sys.modules[name]
+                        raise
+                    return True
+    except (ImportError, OSError):
+        return False
+    return False
 
 
 def compiled_code_cached(folder: Path | None) -> bool:

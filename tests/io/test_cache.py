@@ -128,3 +128,23 @@ def test_cli_no_cache_switch(folder, capsys):
     assert main(["--no-cache", "params"]) == 0
     assert "[grid]" in capsys.readouterr().out
     assert cache.cache_dir() is None
+
+
+def test_blas_table_preloaded_without_scipy_linalg():
+    """The BLAS table numba checks for is loaded without running scipy.linalg's __init__,
+    and a later real import of scipy.linalg works and shares it."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from fuzzyseg_cli.io.cache import preload_blas_table\n"
+        "assert preload_blas_table()\n"
+        "assert 'scipy.linalg' not in sys.modules\n"
+        "assert not preload_blas_table()\n"
+        "import numpy as np, scipy.linalg\n"
+        "import scipy.linalg.cython_blas as cb\n"
+        "assert cb is sys.modules['scipy.linalg.cython_blas'] and cb.__pyx_capi__\n"
+        "assert np.allclose(scipy.linalg.solve(2 * np.eye(2), np.ones(2)), 0.5)\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
