@@ -117,6 +117,167 @@ def _group_walk(pts: np.ndarray, delta_max: float, gap: int, ang: float, min_poi
     return out[:used].copy(), np.array(offsets, dtype=np.int64)
 
 
+@njit(cache=True)
+def _block_sum(a: np.ndarray, lo: int, n: int) -> float:
+    """numpy's pairwise sum of ``a[lo:lo + n]`` for ``n ≤ 128``: a plain loop below 8, else
+    eight accumulators combined as a tree, then the rest."""
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - n % 8:
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def _pairwise_sum(a: np.ndarray, lo: int, n: int) -> float:
+    """``a[lo:lo + n].sum()`` in numpy's order (its pairwise summation of float64: blocks of
+    up to 128 by :func:`_block_sum`, longer runs split in two halves, each a multiple of
+    8 long but the last, and summed left + right), so that a mean here equals numpy's to
+    the bit. The halving is walked with a stack, not by recursion."""
+    if n <= 128:
+        return _block_sum(a, lo, n)
+    depth = 64
+    los = np.empty(depth, np.int64)
+    ns = np.empty(depth, np.int64)
+    left = np.empty(depth)  # the finished left half of each open split
+    has_left = np.zeros(depth, np.bool_)
+    top = 0
+    los[0], ns[0] = lo, n
+    value = 0.0
+    while True:
+        # descend along left halves to a block
+        while ns[top] > 128:
+            n2 = ns[top] // 2
+            n2 -= n2 % 8
+            los[top + 1], ns[top + 1] = los[top], n2
+            has_left[top + 1] = False
+            top += 1
+        value = _block_sum(a, los[top], ns[top])
+        # climb: a finished left half starts its right half; a finished right half closes
+        while True:
+            if top == 0:
+                return value
+            parent = top - 1
+            n2 = ns[parent] // 2
+            n2 -= n2 % 8
+            if not has_left[top]:
+                # `value` is the parent's left half: go down its right half
+                left[parent] = value
+                los[top], ns[top] = los[parent] + n2, ns[parent] - n2
+                has_left[top] = True
+                break
+            value = left[parent] + value
+            top = parent
+
+
+@njit(cache=True)
+def _nan_min(a: np.ndarray) -> float:
+    """``a.min()`` as numpy gives it (NaN if any element is NaN)."""
+    low = a[0]
+    for v in a:
+        if np.isnan(v):
+            return v
+        if v < low:
+            low = v
+    return low
+
+
+@njit(cache=True)
+def _ring_segments(points: np.ndarray, ranges: np.ndarray, stamps_ns: np.ndarray,
+                   travelled: np.ndarray, seq: np.ndarray, next_cell: np.ndarray, seen: int,
+                   delta_max: float, gap: int, ang: float, min_points: int, chord: bool,
+                   half_min_length: float, ox: float, oy: float, odom_travelled: float
+                   ) -> tuple:
+    """:meth:`SonarRing.extract`'s walk over the buffer, compiled: every transducer's readings
+    oldest first, grouped (:func:`_group_walk`), the groups with a reading newer than
+    ``seen`` fitted. Returns ``(fits (G, 7), k (G,), d (G,), a (G,), oldest (G,))``: the fit
+    ``(ρ, θ, s, x0, y0, x1, y1)`` with ``s`` seen from ``(ox, oy)``, the readings, their mean
+    range [m], the travel since the oldest [m] (≥ 0) and its stamp [ns]."""
+    n_sensors, m = seq.shape
+    size = n_sensors * m
+    fits = np.empty((size, 7))
+    k = np.empty(size, np.int64)
+    d = np.empty(size)
+    a = np.empty(size)
+    oldest = np.empty(size, np.int64)
+    count = 0
+    order = np.empty(m, np.int64)
+    for sensor in range(n_sensors):
+        n = 0
+        for j in range(m):  # oldest first
+            cell = (next_cell[sensor] + j) % m
+            if seq[sensor, cell] >= 0:
+                order[n] = cell
+                n += 1
+        if n < min_points or seq[sensor, order[n - 1]] < seen:
+            continue
+        pts = np.empty((n, 2))
+        for q in range(n):
+            pts[q, 0] = points[sensor, order[q], 0]
+            pts[q, 1] = points[sensor, order[q], 1]
+        members, offsets = _group_walk(pts, delta_max, gap, ang, min_points, chord)
+        for g in range(len(offsets) - 1):
+            size_g = offsets[g + 1] - offsets[g]
+            cells = np.empty(size_g, np.int64)
+            newest = -1
+            for q in range(size_g):
+                cells[q] = order[members[offsets[g] + q]]
+                newest = max(newest, seq[sensor, cells[q]])
+            if newest < seen:
+                continue  # nothing new since the last extraction
+            xs = np.empty(size_g)
+            ys = np.empty(size_g)
+            for q in range(size_g):
+                xs[q] = pts[members[offsets[g] + q], 0]
+                ys[q] = pts[members[offsets[g] + q], 1]
+            if (xs.max() - xs.min() < half_min_length
+                    and ys.max() - ys.min() < half_min_length):
+                continue  # cheap reject before the fit
+            if size_g < 3:
+                raise ValueError("a fuzzy segment needs at least 3 points")
+            rho, theta, _, x0, y0, x1, y1 = fit_group(xs, ys, 0, size_g - 1)
+            s = fit_group(xs - ox, ys - oy, 0, size_g - 1)[2]
+            fits[count, 0] = rho
+            fits[count, 1] = theta
+            fits[count, 2] = s
+            fits[count, 3] = x0
+            fits[count, 4] = y0
+            fits[count, 5] = x1
+            fits[count, 6] = y1
+            k[count] = size_g
+            rng = np.empty(size_g)
+            trav = np.empty(size_g)
+            first = stamps_ns[sensor, cells[0]]
+            for q in range(size_g):
+                rng[q] = ranges[sensor, cells[q]]
+                trav[q] = travelled[sensor, cells[q]]
+                first = min(first, stamps_ns[sensor, cells[q]])
+            d[count] = _pairwise_sum(rng, 0, size_g) / size_g
+            since = odom_travelled - _nan_min(trav)
+            a[count] = 0.0 if 0.0 > since else since
+            oldest[count] = first
+            count += 1
+    return fits[:count], k[:count], d[:count], a[:count], oldest[:count]
+
+
 class SonarRing:
     """The sonar ring buffer: ``n`` transducers × ``m`` readings, points in ``odom``."""
 
@@ -181,42 +342,18 @@ class SonarRing:
         """
         cfg = self.config
         seen, self._seen = self._seen, self._count
-        m = self.points.shape[1]
         ox, oy = (float(v) for v in self._robot)
-        fits, k, d, a, oldest = [], [], [], [], []  # one fit per group, assembled at once
-        for sensor in range(len(self.mounts)):
-            order = (self._next[sensor] + np.arange(m)) % m  # oldest first
-            order = order[self.seq[sensor, order] >= 0]
-            if len(order) < cfg.min_points or self.seq[sensor, order[-1]] < seen:
-                continue
-            pts = self.points[sensor, order]
-            for g in group_readings(pts, cfg.delta_max, cfg.gap, np.deg2rad(cfg.ang_deg),
-                                    cfg.min_points, cfg.ang_test == "chord"):
-                cells = order[g]
-                if self.seq[sensor, cells].max() < seen:
-                    continue  # nothing new since the last extraction
-                p = pts[g]
-                if np.ptp(p, axis=0).max() < 0.5 * cfg.min_length:
-                    continue  # cheap reject before the fit
-                if len(p) < 3:
-                    raise ValueError("a fuzzy segment needs at least 3 points")
-                # fit.fuzzy_segment_from_points, with the offset's error seen from the robot
-                xs, ys = p[:, 0].copy(), p[:, 1].copy()
-                line = fit_group(xs, ys, 0, len(p) - 1)
-                s = fit_group(xs - ox, ys - oy, 0, len(p) - 1)[2]
-                fits.append((line[0], line[1], s, line[3], line[4], line[5], line[6]))
-                k.append(len(p))
-                d.append(float(self.ranges[sensor, cells].mean()))
-                a.append(max(float(odom_travelled - self.travelled[sensor, cells].min()), 0.0))
-                oldest.append(int(self.stamps_ns[sensor, cells].min()))
-        if not fits:
+        f, k_arr, d_arr, a_arr, oldest = _ring_segments(
+            self.points, self.ranges, self.stamps_ns, self.travelled, self.seq, self._next,
+            int(seen), float(cfg.delta_max), int(cfg.gap), float(np.deg2rad(cfg.ang_deg)),
+            int(cfg.min_points), cfg.ang_test == "chord", 0.5 * cfg.min_length, ox, oy,
+            float(odom_travelled))
+        if len(k_arr) == 0:
             return FuzzySegments.empty()
-        f = np.array(fits, dtype=float)
-        d_arr, a_arr, k_arr = np.array(d), np.array(a), np.array(k, dtype=np.int64)
         t2 = fuzzy.centred(cfg.k1 * d_arr, cfg.k2 * d_arr)
         t3 = fuzzy.centred(cfg.k3 * a_arr, cfg.k4 * a_arr)
         t_rho = fuzzy.tsum(t1_trapezoids(f[:, 2], k_arr, float(getattr(cfg, "rho_floor", 0.0))),
                            fuzzy.tsum(t2, t3))
         segs = build_segments(f[:, 0], f[:, 1], t_rho, f[:, 3:5], f[:, 5:7], k_arr,
-                              Sensor.SONAR, np.array(oldest, dtype=np.int64))
+                              Sensor.SONAR, oldest)
         return segs.select(segs.lengths >= cfg.min_length)

@@ -138,3 +138,12 @@ def test_grouping_kernel_matches_the_plain_walk(seed, chord, gap):
     pts = np.cumsum(steps, axis=0)
     got = [list(g) for g in group_readings(pts, 0.35, gap, np.deg2rad(15), 4, chord)]
     assert got == _walk_reference(pts, 0.35, gap, np.deg2rad(15), 4, chord)
+def test_compiled_sum_is_numpys_to_the_bit():
+    """The ring's mean range is numpy's: the same pairwise summation order."""
+    from fuzzyseg_cli.segments.sonar import _pairwise_sum
+
+    rng = np.random.default_rng(2)
+    for n in [*range(1, 40), 127, 128, 129, 255, 256, 257, 300, 1000, 1031, 4099]:
+        a = rng.uniform(0.1, 5.0, n) * 10.0 ** rng.uniform(-3, 3, n)
+        assert _pairwise_sum(a, 0, n) == a.sum()
+        assert _pairwise_sum(a, 0, n) / n == a.mean()
