@@ -117,8 +117,12 @@ def salvage_option(f: Callable) -> Callable:
 
 
 def _compile_notice(quiet: bool) -> None:
-    """One line on stderr when this run must compile the numeric kernels first."""
-    from ..io.cache import compiled_code_cached
+    """One line on stderr when this run must compile the numeric kernels first. (The
+    commands that run kernels call this first: it also preloads the BLAS table numba's
+    first kernel call checks for, io/cache.preload_blas_table.)"""
+    from ..io.cache import compiled_code_cached, preload_blas_table
+
+    preload_blas_table()
 
     folder = os.environ.get("NUMBA_CACHE_DIR")
     if not quiet and folder and not compiled_code_cached(Path(folder)):

@@ -213,7 +213,6 @@ def configure(use_cache: bool = True) -> Path | None:
     """
     global _enabled
     _enabled = bool(use_cache) and enabled()
-    preload_blas_table()
     if os.environ.get("NUMBA_CACHE_DIR") and _enabled:
         return Path(os.environ["NUMBA_CACHE_DIR"])
     d = numba_dir()

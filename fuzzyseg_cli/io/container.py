@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
 from mcap.reader import make_reader
 from mcap.records import (
     Attachment,
@@ -89,6 +90,18 @@ def _fast_writer_checked() -> bool:
     except (PackageNotFoundError, ValueError):
         return False
     return _CHECKED_MCAP[0] <= (major, minor) <= _CHECKED_MCAP[1]
+
+
+class _PackedMessageIndex(MessageIndex):
+    """A chunk's message index, written as ``mcap``'s ``MessageIndex.write`` writes it (the
+    same bytes) with one pack of all its (time, offset) pairs instead of two writes each."""
+
+    def write(self, stream: object) -> None:
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write2(self.channel_id)
+        stream.write4(len(self.records) * 16)
+        stream.write(np.asarray(self.records, dtype="<u8").tobytes())
+        stream.finish_record()
 
 
 class McapOut:
@@ -196,34 +209,46 @@ class McapOut:
         counts = stats.channel_message_counts
         sequence = self.sequence
         head = _MESSAGE_RECORD.pack
+        builder = w._Writer__chunk_builder
+        indices = builder.message_indices  # cleared, not replaced, when a chunk is written
+        buf = builder.record_writer._buffer
+        # the statistics and the open chunk's fields, kept in locals and written back before
+        # a chunk is finished and at the end
+        total, first, last = stats.message_count, stats.message_start_time, stats.message_end_time
+        n_chunk, c_first, c_last = (builder.num_messages, builder.message_start_time,
+                                    builder.message_end_time)
         for stamp, _, cid, raw in messages:
-            builder = w._Writer__chunk_builder
-            buf = builder.record_writer._buffer
             seq = sequence[cid] = sequence[cid] + 1
-            if stats.message_count == 0:
-                stats.message_start_time = stamp
-            elif stamp < stats.message_start_time:
-                stats.message_start_time = stamp
-            if stamp > stats.message_end_time:
-                stats.message_end_time = stamp
+            if total == 0 or stamp < first:
+                first = stamp
+            if stamp > last:
+                last = stamp
             counts[cid] += 1
-            stats.message_count += 1
-            if builder.num_messages == 0:
-                builder.message_start_time = stamp
-            elif stamp < builder.message_start_time:
-                builder.message_start_time = stamp
-            if stamp > builder.message_end_time:
-                builder.message_end_time = stamp
-            index = builder.message_indices.get(cid)
+            total += 1
+            if n_chunk == 0 or stamp < c_first:
+                c_first = stamp
+            if stamp > c_last:
+                c_last = stamp
+            index = indices.get(cid)
             if not index:
-                index = builder.message_indices[cid] = MessageIndex(channel_id=cid, records=[])
+                index = indices[cid] = _PackedMessageIndex(channel_id=cid, records=[])
             offset = buf.tell()
             index.records.append((stamp, offset))
-            builder.num_messages += 1
+            n_chunk += 1
             buf.write(head(_MESSAGE_OPCODE, 22 + len(raw), cid, seq, stamp, stamp))
             buf.write(raw)
             if offset + 31 + len(raw) > chunk_size:
+                stats.message_count, stats.message_start_time, stats.message_end_time = \
+                    total, first, last
+                builder.num_messages, builder.message_start_time, builder.message_end_time = \
+                    n_chunk, c_first, c_last
                 finalize()
+                n_chunk, c_first, c_last = (builder.num_messages, builder.message_start_time,
+                                            builder.message_end_time)
+                buf = builder.record_writer._buffer
+        stats.message_count, stats.message_start_time, stats.message_end_time = total, first, last
+        builder.num_messages, builder.message_start_time, builder.message_end_time = \
+            n_chunk, c_first, c_last
         return True
 
     def finish(self, attachments: dict[str, bytes], metadata: dict[str, dict[str, str]],

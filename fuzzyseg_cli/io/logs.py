@@ -370,8 +370,14 @@ def _decode_sonar(bag: Bag, topic: str, times: list[int], raws: list[bytes],
     frames = np.empty(n, dtype=object)
     ranges = np.zeros(n)
     fast = True
-    for size in np.unique(lengths):
-        pick = np.flatnonzero(lengths == size)
+    # one table per message size and frame-name length ("sonar_9" and "sonar_10" give
+    # messages of the same size, their payloads start at the same offset after padding)
+    name_lens = np.fromiter((int.from_bytes(r[12:16], "little") if len(r) >= 16 else -1
+                             for r in raws), dtype=np.int64, count=n)
+    keys = lengths * (1 << 32) + name_lens
+    for key in np.unique(keys):
+        pick = np.flatnonzero(keys == key)
+        size = lengths[pick[0]]
         table = cdr_table([raws[i] for i in pick])
         if table is None or not same_bytes(table, 12, 16):
             fast = False

@@ -505,3 +505,25 @@ def test_bulk_decoding_equals_message_by_message_decoding(tmp_path, monkeypatch,
         for f in ("stamps_ns", "sensor", "ranges", "mounts"):
             np.testing.assert_array_equal(getattr(fast.sonar, f), getattr(slow.sonar, f))
         np.testing.assert_allclose(fast.ground_truth.poses, slow.ground_truth.poses, atol=1e-12)
+
+
+def test_sonar_frames_of_one_message_size_but_other_name_lengths(tmp_path, monkeypatch):
+    """Twelve transducers: "sonar_9" and "sonar_10" give Range messages of the same size
+    whose names differ in length; the table decoding reads them as the message decoder does."""
+    import fuzzyseg_cli.io.logs as logs
+
+    log = small_log()
+    n = 24
+    rng = np.random.default_rng(4)
+    mounts = np.column_stack([np.full(12, 0.2), np.zeros(12), np.linspace(-3, 3, 12)])
+    log.sonar = SonarReadings(T0 + np.arange(n, dtype=np.int64) * 10_000_000 + 5,
+                              np.arange(n) % 12, rng.uniform(0.2, 5.0, n), mounts, 0.26, 0.15,
+                              5.0)
+    path = tmp_path / "ring.mcap"
+    write_log(path, log)
+    fast = read_log(path).sonar
+    monkeypatch.setattr(logs, "cdr_table", lambda raws: None)  # the per-message decoder
+    slow = read_log(path).sonar
+    for field in ("stamps_ns", "sensor", "ranges", "mounts"):
+        np.testing.assert_array_equal(getattr(fast, field), getattr(slow, field))
+    np.testing.assert_allclose(fast.ranges, log.sonar.ranges, rtol=1e-6)
