@@ -284,10 +284,12 @@ def run_job(job: Job, cancelled: Callable[[], bool] = _never) -> Outcome:
     """Do one job here: skip it if its result is up to date, else read the log, localize,
     write the result atomically; score it for a sweep. Errors become the outcome's message;
     ``cancelled()`` is asked every cycle, and a True stops the job before it writes."""
+    from .io.cache import preload_blas_table
     from .io.logs import read_log
     from .io.results import read_results, write_results
     from .localize import localize
 
+    preload_blas_table()  # before the worker's first kernel call (io/cache.py)
     t0, c0 = time.perf_counter(), time.process_time()
     out = Outcome(job.log, job.output, FAILED, setting=job.setting,
                   worker=f"{os.uname().nodename}:{os.getpid()}")
