@@ -74,9 +74,7 @@ class SonarBatch:
 
     def into(self, ring: SonarRing) -> None:
         """Add every reading to ``ring`` in order."""
-        for j in range(len(self)):
-            ring.add(int(self.stamps_ns[j]), int(self.sensor[j]), float(self.ranges[j]),
-                     self.odom_poses[j], float(self.travelled[j]))
+        ring.add_many(self.stamps_ns, self.sensor, self.ranges, self.odom_poses, self.travelled)
 
 
 class SonarFeed:

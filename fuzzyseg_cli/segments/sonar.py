@@ -278,6 +278,45 @@ def _ring_segments(points: np.ndarray, ranges: np.ndarray, stamps_ns: np.ndarray
     return fits[:count], k[:count], d[:count], a[:count], oldest[:count]
 
 
+@njit(cache=True)
+def _add_readings(points: np.ndarray, ranges: np.ndarray, stamps_ns: np.ndarray,
+                  travelled: np.ndarray, seq: np.ndarray, next_cell: np.ndarray,
+                  mounts: np.ndarray, count: int, min_range: float, limit: float,
+                  b_stamps: np.ndarray, b_sensor: np.ndarray, b_ranges: np.ndarray,
+                  b_poses: np.ndarray, b_travelled: np.ndarray) -> tuple:
+    """:meth:`SonarRing.add` of readings in order, compiled (the same arithmetic; the
+    transducer indices are checked by the caller). Returns ``(count, seen, x, y)``: the
+    readings added so far, whether any reading was not blanked, and the robot position of
+    the last one that was not."""
+    m = points.shape[1]
+    seen = False
+    rx = 0.0
+    ry = 0.0
+    for j in range(len(b_stamps)):
+        rng = b_ranges[j]
+        if not rng > min_range:
+            continue
+        x, y, yaw = b_poses[j, 0], b_poses[j, 1], b_poses[j, 2]
+        seen = True
+        rx, ry = x, y
+        if not (np.isfinite(rng) and 0.0 < rng < limit):
+            continue
+        sensor = b_sensor[j]
+        mx, my, myaw = mounts[sensor, 0], mounts[sensor, 1], mounts[sensor, 2]
+        c, s = math.cos(yaw), math.sin(yaw)
+        sx, sy, a = x + c * mx - s * my, y + s * mx + c * my, yaw + myaw
+        cell = next_cell[sensor]
+        points[sensor, cell, 0] = sx + rng * math.cos(a)
+        points[sensor, cell, 1] = sy + rng * math.sin(a)
+        ranges[sensor, cell] = rng
+        stamps_ns[sensor, cell] = b_stamps[j]
+        travelled[sensor, cell] = b_travelled[j]
+        seq[sensor, cell] = count
+        count += 1
+        next_cell[sensor] = (cell + 1) % m
+    return count, seen, rx, ry
+
+
 class SonarRing:
     """The sonar ring buffer: ``n`` transducers × ``m`` readings, points in ``odom``."""
 
@@ -330,6 +369,28 @@ class SonarRing:
         self.seq[sensor, cell] = self._count
         self._count += 1
         self._next[sensor] = (cell + 1) % self.points.shape[1]
+
+    def add_many(self, stamps_ns: np.ndarray, sensor: np.ndarray, ranges: np.ndarray,
+                 odom_poses: np.ndarray, odom_travelled: np.ndarray) -> None:
+        """:meth:`add` of each reading (m,) in order: ``odom_poses`` (m, 3), compiled."""
+        sensor = np.asarray(sensor, dtype=np.int64)
+        ranges = np.asarray(ranges, dtype=float)
+        kept = ranges > self.min_range
+        if np.any(kept & ((sensor < 0) | (sensor >= len(self.mounts)))):
+            for j in range(len(ranges)):  # add() raises at the bad transducer, in order
+                self.add(int(stamps_ns[j]), int(sensor[j]), float(ranges[j]), odom_poses[j],
+                         float(odom_travelled[j]))
+            return
+        limit = min(self.config.range_threshold, self.max_range)
+        count, seen, x, y = _add_readings(
+            self.points, self.ranges, self.stamps_ns, self.travelled, self.seq, self._next,
+            self.mounts, self._count, self.min_range, float(limit),
+            np.asarray(stamps_ns, dtype=np.int64), sensor, ranges,
+            np.ascontiguousarray(odom_poses, dtype=float),
+            np.asarray(odom_travelled, dtype=float))
+        self._count = int(count)
+        if seen:
+            self._robot = np.array([x, y])
 
     def extract(self, odom_travelled: float) -> FuzzySegments:
         """Segments in ``odom`` that contain a reading newer than the last extraction.

@@ -147,3 +147,29 @@ def test_compiled_sum_is_numpys_to_the_bit():
         a = rng.uniform(0.1, 5.0, n) * 10.0 ** rng.uniform(-3, 3, n)
         assert _pairwise_sum(a, 0, n) == a.sum()
         assert _pairwise_sum(a, 0, n) / n == a.mean()
+
+
+def test_readings_added_at_once_equal_one_by_one():
+    """add_many (compiled) leaves the ring as add() of each reading in order does, blanked,
+    invalid and too long readings included; a bad transducer raises as add() does."""
+    cfg = SonarSegmentConfig()
+    rng = np.random.default_rng(8)
+    n = 300
+    stamps = np.arange(n, dtype=np.int64) * 25_000_000
+    sensor = rng.integers(0, 2, n)
+    ranges = rng.uniform(0.0, 6.0, n)
+    ranges[::17] = np.nan
+    poses = np.column_stack([np.cumsum(rng.uniform(0, 0.05, n)), rng.normal(0, 0.1, n),
+                             rng.uniform(-3, 3, n)])
+    travelled = np.cumsum(rng.uniform(0, 0.05, n))
+    one, many = SonarRing(MOUNTS, 5.0, cfg, 0.2), SonarRing(MOUNTS, 5.0, cfg, 0.2)
+    for j in range(n):
+        one.add(int(stamps[j]), int(sensor[j]), float(ranges[j]), poses[j], float(travelled[j]))
+    many.add_many(stamps, sensor, ranges, poses, travelled)
+    for name in ("points", "ranges", "stamps_ns", "travelled", "seq", "_next", "_robot"):
+        assert getattr(one, name).tobytes() == getattr(many, name).tobytes()
+    assert one._count == many._count
+    sensor[5] = 7
+    ranges[5] = 1.0
+    with pytest.raises(IndexError):
+        SonarRing(MOUNTS, 5.0, cfg).add_many(stamps, sensor, ranges, poses, travelled)
