@@ -81,10 +81,46 @@ class BandIndex:
     theta_extra: np.ndarray  # (S, 2) map heading core/support half-widths [rad]
 
     def arrays(self) -> tuple:
-        """Every array, in the order the sensor-model kernel unpacks them."""
+        """Every array, in the order the sensor-model kernel unpacks them: the fields, then
+        per pair the lowest and highest distance of its entries less the map's outer
+        t_rho of its segment (``pair_lo``, ``pair_hi`` [m], float64), which let the kernel
+        skip a pair that cannot reach ρ without touching its entries, and per segment
+        cos φ, sin φ (as the kernel's own ``math.cos``, ``math.sin`` give them); derived
+        here, not stored."""
+        if self._derived is None:
+            self._derived = pair_ranges(self.pair_seg, self.pair_beg, self.dist,
+                                        self.rho_extra) + _cos_sin(self.phi)
         return (self.blocks, self.block_beg, self.pair_seg, self.pair_beg, self.cell,
                 self.dist, self.side, self.phi, self.start, self.unit, self.length,
-                self.rho_extra, self.theta_extra)
+                self.rho_extra, self.theta_extra) + self._derived
+
+    def __post_init__(self) -> None:
+        self._derived: tuple[np.ndarray, ...] | None = None
+
+
+@njit(cache=True)
+def _cos_sin(phi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(cos φ, sin φ)`` per segment, by the compiled scalar ``math.cos``/``math.sin``."""
+    c = np.empty(len(phi))
+    s = np.empty(len(phi))
+    for j in range(len(phi)):
+        c[j] = math.cos(phi[j])
+        s[j] = math.sin(phi[j])
+    return c, s
+
+
+def pair_ranges(pair_seg: np.ndarray, pair_beg: np.ndarray, dist: np.ndarray,
+                rho_extra: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per (block, segment) pair ``p``: ``(dist[first] − t_rho[j, 3], dist[last] −
+    t_rho[j, 0])`` [m] for segment ``j`` of ``p`` (its entries sorted by distance): with
+    ρ + tρ and the reach added, the band query at ρ finds entries only where
+    ``pair_lo ≤ ρ + …`` and ``pair_hi ≥ ρ − …``."""
+    if len(pair_seg) == 0:
+        return np.zeros(0), np.zeros(0)
+    seg = pair_seg.astype(np.int64)
+    lo = dist[pair_beg[:-1]].astype(np.float64) - rho_extra[seg, 3]
+    hi = dist[pair_beg[1:] - 1].astype(np.float64) - rho_extra[seg, 0]
+    return lo, hi
 
 
 def group_by_block(segs: np.ndarray, cells: np.ndarray, dist: np.ndarray, rows: int,
@@ -700,6 +736,33 @@ def build_band_index(grid: PossibilityGrid, line_map: LineMap, config: GridConfi
 
 
 @njit(cache=True)
+def _block_extent(bx: float, by: float, reach: float, ct: float, st: float, ends_b: np.ndarray,
+                  sx: float, sy: float, ux: float, uy: float, length: float, margin: float,
+                  e_mag: float) -> tuple[bool, bool]:
+    """The extent check of the sensor model for every cell mass within ``reach`` [m] (per
+    axis) of (bx, by) at the induced heading (cos ``ct``, sin ``st``): ``(fail, pass)``,
+    ``fail`` when some observed end point projects outside [-margin, length + margin] of
+    the map segment (start, unit) from every such mass, ``pass`` when both project inside
+    from every one. Bounds carry a rounding slack (``e_mag`` the sum of the end points'
+    absolute coordinates [m]; ``ct``, ``st`` may be off by rounding), so neither is claimed
+    near a threshold (the per-cell check decides there)."""
+    fail, ok = False, True
+    dev = reach * (abs(ux) + abs(uy))
+    for m in range(2):
+        a = ct * ends_b[m, 0] - st * ends_b[m, 1] - sx
+        b = st * ends_b[m, 0] + ct * ends_b[m, 1] - sy
+        t = (bx + a) * ux + (by + b) * uy
+        slack = 1e-9 * (abs(bx) + abs(by) + abs(a) + abs(b) + dev + length + margin + e_mag
+                        + abs(sx) + abs(sy) + 1.0)
+        lo, hi = t - dev - slack, t + dev + slack
+        if hi < -margin or lo > length + margin:
+            fail = True
+        if lo < -margin or hi > length + margin:
+            ok = False
+    return fail, ok and not fail
+
+
+@njit(cache=True)
 def _sensor_model(band, geom, obs, window, mass, scratch, two):  # noqa: ANN001, ANN202
     """The union over map segments in ``window``, as compact arrays of the touched cells:
     ``(cells, height, heading, core, support, low, height2, heading2, core2, support2)``;
@@ -710,52 +773,137 @@ def _sensor_model(band, geom, obs, window, mass, scratch, two):  # noqa: ANN001,
     tρ (4,), heading core and support [rad], end points (2, 2), extent margin [m]),
     ``window`` (r0, r1, c0, c1), ``mass`` (sub-cell offsets x, y (cells,), spread),
     ``scratch`` ((9, cells) float32: heights, centres, cores, supports, lows and the second
-    hypothesis' heights, centres, cores, supports; touched cells); ``two``: keep a second
-    hypothesis. Only the blocks the window overlaps are read; a cell lies in one block, where its
+    hypothesis' heights, centres, cores, supports; touched cells; (S, 16) float64
+    per-segment terms; (2, S) int32 marks and the list of marked segments, marks left
+    zero). ``two``: keep a second hypothesis.
+    Only the blocks the window overlaps are read; a cell lies in one block, where its
     segments come in ascending order, as in a scan of every segment.
+
+    Pairs whose distance range cannot reach ρ are skipped before any other work (a bound
+    looser than the exact test, which follows for the rest); a segment's terms are computed
+    once per call, at its first pair that can reach ρ.
     """
     (blocks, block_beg, pair_seg, pair_beg, cell, dist, side, phi, start, unit, length,
-     rho_extra, theta_extra) = band
+     rho_extra, theta_extra, pair_lo, pair_hi, cos_phi, sin_phi) = band
     x0, y0, cs, cols = geom
     rho_o, theta_o, tr, k_th, s_th, ends_b, margin = obs
     r0, r1, c0, c1 = window
     off_x, off_y, spread = mass
-    sc, touched = scratch
+    sc, touched, memo, marks = scratch
+    mark, seen = marks[0], marks[1]
     s_h, s_c, s_k, s_s, s_low = sc[0], sc[1], sc[2], sc[3], sc[4]
     s_h2, s_c2, s_k2, s_s2 = sc[5], sc[6], sc[7], sc[8]
     n = 0
+    n_seen = 0
     half = 0.5 * cs
+    inv_cols = 1.0 / cols
+    n_rows = len(off_x) // cols
+    c_o, s_o = math.cos(theta_o), math.sin(theta_o)
+    ex, ey = ends_b[1, 0] - ends_b[0, 0], ends_b[1, 1] - ends_b[0, 1]
+    e_mag = abs(ends_b[0, 0]) + abs(ends_b[0, 1]) + abs(ends_b[1, 0]) + abs(ends_b[1, 1])
+    # every pair that reaches ρ has its distance range within this of ρ + tρ (reach ≤
+    # half·√2, grown by the spread), with room for rounding: a looser test than the exact one
+    bound = half * 1.4142135623730951 * (1.0 + abs(spread)) + 1e-4 * (1.0 + abs(rho_o))
+    pr_hi = rho_o + tr[3] + bound
+    pr_lo = rho_o + tr[0] - bound
     bs, b_rows, b_cols = blocks[0], blocks[1], blocks[2]
     br1 = min((r1 - 1) // bs + 1, b_rows) if r1 > r0 else 0
     bc1 = min((c1 - 1) // bs + 1, b_cols) if c1 > c0 else 0
     for br in range(max(r0, 0) // bs, br1):
         for bc in range(max(c0, 0) // bs, bc1):
             b = br * b_cols + bc
+            inside = (br * bs >= r0 and (br + 1) * bs <= r1 and bc * bs >= c0
+                      and (bc + 1) * bs <= c1)
+            # centre of the block's cell centres [m]; reach_b: from it to any cell's mass
+            bx = x0 + (bc * bs + 0.5 * bs) * cs
+            by = y0 + (br * bs + 0.5 * bs) * cs
+            reach_b = -1.0
             for p in range(block_beg[b], block_beg[b + 1]):
+                if pair_lo[p] > pr_hi or pair_hi[p] < pr_lo:
+                    continue  # its distances cannot reach ρ
                 j = pair_seg[p]
+                if mark[j] == 2:
+                    continue  # the observation cannot lie within j's extent (below)
+                sx, sy, ux, uy, lj = start[j, 0], start[j, 1], unit[j, 0], unit[j, 1], length[j]
+                # the induced rotation's cos and sin (φ_j − θ_o; the other side: negated),
+                # by angle addition: a bound's input only, within rounding of the exact
+                ca = cos_phi[j] * c_o + sin_phi[j] * s_o
+                sa = sin_phi[j] * c_o - cos_phi[j] * s_o
+                if mark[j] == 0:
+                    # the two end points' positions along j differ by |R(e1 − e0)·u| from
+                    # every cell: more than j's extent allows fails the check everywhere
+                    span = abs((ca * ex - sa * ey) * ux + (sa * ex + ca * ey) * uy)
+                    if span - 1e-9 * (1.0 + span + lj + margin) - 1e-9 * e_mag > lj + 2.0 * margin:
+                        mark[j] = 2
+                        seen[n_seen] = j
+                        n_seen += 1
+                        continue
+                if reach_b < 0.0:  # the block's cell masses: centres ± the largest offset
+                    mo = 0.0
+                    for rr in range(br * bs, min((br + 1) * bs, n_rows)):
+                        for cc in range(bc * bs, min((bc + 1) * bs, cols)):
+                            mo = max(mo, abs(off_x[rr * cols + cc]), abs(off_y[rr * cols + cc]))
+                    reach_b = (0.5 * (bs - 1) + mo) * cs
+                # the extent check over the whole block, per side of the line: True when
+                # every entry of that side fails it (skip), or passes it (no check)
+                fail_p, pass_p = _block_extent(bx, by, reach_b, -ca, -sa, ends_b, sx, sy, ux,
+                                               uy, lj, margin, e_mag)
+                fail_m, pass_m = _block_extent(bx, by, reach_b, ca, sa, ends_b, sx, sy, ux,
+                                               uy, lj, margin, e_mag)
+                if fail_p and fail_m:
+                    continue
+                cphi, sphi = cos_phi[j], sin_phi[j]
+                if mark[j] == 0:
+                    mark[j] = 1
+                    seen[n_seen] = j
+                    n_seen += 1
+                    reach = half * (abs(cphi) + abs(sphi))
+                    grow = spread * reach  # the robot may be anywhere near its cell's mass
+                    ta = tr[0] + rho_extra[j, 0] - grow
+                    td = tr[3] + rho_extra[j, 3] + grow
+                    memo[j, 0] = ta
+                    memo[j, 1] = td
+                    memo[j, 2] = tr[1] + rho_extra[j, 1] - grow
+                    memo[j, 3] = tr[2] + rho_extra[j, 2] + grow
+                    # distances of cell centres: a cell's reach wider
+                    memo[j, 4] = rho_o + ta - reach
+                    memo[j, 5] = rho_o + td + reach
+                    memo[j, 6] = k_th + theta_extra[j, 0]
+                    memo[j, 7] = s_th + theta_extra[j, 1]
+                    # the induced heading of either side of the line, and its cos and sin
+                    th_p = wrap(phi[j] + math.pi - theta_o)
+                    th_m = wrap(phi[j] - theta_o)
+                    memo[j, 10], memo[j, 11] = th_p, th_m
+                    memo[j, 12], memo[j, 13] = math.cos(th_p), math.sin(th_p)
+                    memo[j, 14], memo[j, 15] = math.cos(th_m), math.sin(th_m)
                 lo_i, hi_i = pair_beg[p], pair_beg[p + 1]
-                reach = half * (abs(math.cos(phi[j])) + abs(math.sin(phi[j])))  # centre to corner
-                grow = spread * reach  # the robot may be anywhere near its cell's mass
-                ta = tr[0] + rho_extra[j, 0] - grow
-                td = tr[3] + rho_extra[j, 3] + grow
-                tb = tr[1] + rho_extra[j, 1] - grow
-                tc = tr[2] + rho_extra[j, 2] + grow
-                dband = dist[lo_i:hi_i]  # distances of cell centres: a cell's reach wider
-                i0 = lo_i + np.searchsorted(dband, rho_o + ta - reach)
-                i1 = lo_i + np.searchsorted(dband, rho_o + td + reach, side="right")
-                kj = k_th + theta_extra[j, 0]
-                sj = s_th + theta_extra[j, 1]
-                cphi, sphi = math.cos(phi[j]), math.sin(phi[j])
-                # the induced heading of either side of the line, and its cos and sin
-                th_p = wrap(phi[j] + math.pi - theta_o)
-                th_m = wrap(phi[j] - theta_o)
-                ct_p, st_p = math.cos(th_p), math.sin(th_p)
-                ct_m, st_m = math.cos(th_m), math.sin(th_m)
+                dband = dist[lo_i:hi_i]
+                i0 = lo_i + np.searchsorted(dband, memo[j, 4])
+                i1 = lo_i + np.searchsorted(dband, memo[j, 5], side="right")
+                if i1 <= i0:
+                    continue
+                ta, td, tb, tc = memo[j, 0], memo[j, 1], memo[j, 2], memo[j, 3]
+                kj, sj = memo[j, 6], memo[j, 7]
+                th_p, th_m = memo[j, 10], memo[j, 11]
+                ct_p, st_p, ct_m, st_m = memo[j, 12], memo[j, 13], memo[j, 14], memo[j, 15]
                 for i in range(i0, i1):
+                    if side[i] > 0:
+                        if fail_p:
+                            continue
+                        check = not pass_p
+                    else:
+                        if fail_m:
+                            continue
+                        check = not pass_m
                     q = cell[i]
-                    qr = q // cols
+                    # q // cols without an integer division (the estimate is corrected)
+                    qr = int(q * inv_cols)
+                    while qr * cols > q:
+                        qr -= 1
+                    while (qr + 1) * cols <= q:
+                        qr += 1
                     qc = q - qr * cols
-                    if qr < r0 or qr >= r1 or qc < c0 or qc >= c1:
+                    if not inside and (qr < r0 or qr >= r1 or qc < c0 or qc >= c1):
                         continue
                     # distance from the cell's mass (its sub-cell position), not its centre
                     mx, my = off_x[q] * cs, off_y[q] * cs
@@ -776,11 +924,11 @@ def _sensor_model(band, geom, obs, window, mass, scratch, two):  # noqa: ANN001,
                     x = x0 + (qc + 0.5) * cs + mx
                     y = y0 + (qr + 0.5) * cs + my
                     ok = True
-                    for m in range(2):
-                        px = x + ct * ends_b[m, 0] - st * ends_b[m, 1] - start[j, 0]
-                        py = y + st * ends_b[m, 0] + ct * ends_b[m, 1] - start[j, 1]
-                        t = px * unit[j, 0] + py * unit[j, 1]
-                        if t < -margin or t > length[j] + margin:
+                    for m in range(2 if check else 0):
+                        px = x + ct * ends_b[m, 0] - st * ends_b[m, 1] - sx
+                        py = y + st * ends_b[m, 0] + ct * ends_b[m, 1] - sy
+                        t = px * ux + py * uy
+                        if t < -margin or t > lj + margin:
                             ok = False
                             break
                     if not ok:
@@ -802,6 +950,8 @@ def _sensor_model(band, geom, obs, window, mass, scratch, two):  # noqa: ANN001,
                         s_h[q], s_c[q], s_k[q], s_s[q] = h, c, k, s
                         if dropped > s_low[q]:
                             s_low[q] = dropped
+    for i in range(n_seen):
+        mark[seen[i]] = 0
     cells = touched[:n].copy()
     o = [np.empty(n, np.float32) for _ in range(9)]
     for i in range(n):
@@ -845,6 +995,11 @@ class Observer:
         self._scratch = np.zeros((9, ncell), np.float32)
         self._zero_offsets = np.zeros(ncell, np.float32)
         self._touched = np.zeros(ncell, np.int32)
+        # per map segment, reset after every call: its terms for this observation, a mark
+        # (computed) and the list of the marked ones
+        n_seg = len(line_map.starts)
+        self._memo = np.zeros((n_seg, 16))
+        self._marks = np.zeros((2, n_seg), np.int32)
 
     def band(self, kind: str) -> BandIndex:
         """The band index for ``"laser"`` or ``"sonar"``, built on first use (a log without
@@ -892,6 +1047,7 @@ class Observer:
                float(cfg.extent_margin + cfg.extent_margin_rel * length))
         cells, h, c, k, s, low, h2, c2, k2, s2 = _sensor_model(
             self._band_arrays[kind], geom, obs, (int(r0), int(r1), int(c0), int(c1)),
-            (off_x, off_y, float(cfg.cell_spread)), (self._scratch, self._touched), self._two)
+            (off_x, off_y, float(cfg.cell_spread)),
+            (self._scratch, self._touched, self._memo, self._marks), self._two)
         return SensorModel(cells, h, c, k, s, low, observation_floor(length, cfg), h2, c2, k2,
                            s2)
