@@ -765,8 +765,8 @@ def _block_extent(bx: float, by: float, reach: float, ct: float, st: float, ends
 @njit(cache=True)
 def _sensor_model(band, geom, obs, window, mass, scratch, two):  # noqa: ANN001, ANN202
     """The union over map segments in ``window``, as compact arrays of the touched cells:
-    ``(cells, height, heading, core, support, low, height2, heading2, core2, support2)``;
-    the scratch arrays are left zero again.
+    ``(cells, o)``, ``o`` (9, n) float32 the rows height, heading, core, support, low,
+    height2, heading2, core2, support2; the scratch arrays are left zero again.
 
     Tuples, unpacked here: ``band`` (the :class:`BandIndex` arrays, :meth:`BandIndex.arrays`),
     ``geom`` (x0, y0 [m], cell size [m], cols), ``obs`` (the observed line ρ [m], θ [rad],
@@ -953,15 +953,15 @@ def _sensor_model(band, geom, obs, window, mass, scratch, two):  # noqa: ANN001,
     for i in range(n_seen):
         mark[seen[i]] = 0
     cells = touched[:n].copy()
-    o = [np.empty(n, np.float32) for _ in range(9)]
+    o = np.empty((9, n), np.float32)
     for i in range(n):
         q = cells[i]
-        o[0][i], o[1][i], o[2][i], o[3][i], o[4][i] = s_h[q], s_c[q], s_k[q], s_s[q], s_low[q]
-        o[5][i], o[6][i], o[7][i], o[8][i] = s_h2[q], s_c2[q], s_k2[q], s_s2[q]
+        o[0, i], o[1, i], o[2, i], o[3, i], o[4, i] = s_h[q], s_c[q], s_k[q], s_s[q], s_low[q]
+        o[5, i], o[6, i], o[7, i], o[8, i] = s_h2[q], s_c2[q], s_k2[q], s_s2[q]
         s_h[q] = 0.0
         s_h2[q] = 0.0
         s_low[q] = 0.0
-    return cells, o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7], o[8]
+    return cells, o
 
 
 def observation_floor(length: float, config: GridConfig) -> float:
@@ -1000,6 +1000,10 @@ class Observer:
         n_seg = len(line_map.starts)
         self._memo = np.zeros((n_seg, 16))
         self._marks = np.zeros((2, n_seg), np.int32)
+        self._tr = np.zeros(4)
+        self._ends = np.zeros((2, 2))
+        self._geom = (float(self.origin[0]), float(self.origin[1]), float(self.cell_size),
+                      int(self.shape[1]))
 
     def band(self, kind: str) -> BandIndex:
         """The band index for ``"laser"`` or ``"sonar"``, built on first use (a log without
@@ -1031,23 +1035,25 @@ class Observer:
         t = segs.t_rho[i].tolist()
         v1 = max(0.5 * (t[2] - t[1]), cfg.rho_core_min)
         v0 = max(0.5 * (t[3] - t[0]), cfg.rho_support_min, v1)
-        tr = np.array([-v0, -v1, v1, v0])
+        tr = self._tr  # reused: the kernel keeps nothing
+        tr[0], tr[1], tr[2], tr[3] = -v0, -v1, v1, v0
         tt = segs.t_theta[i].tolist()
         k_th = 0.5 * (tt[2] - tt[1]) + math.radians(cfg.heading_core_map_deg)
         s_th = max(0.5 * (tt[3] - tt[0]) + math.radians(cfg.heading_support_map_deg), k_th)
         if sonar:  # a sonar line's orientation is its weakest part
             k_th += math.radians(cfg.sonar_heading_extra_deg)
             s_th += math.radians(cfg.sonar_heading_extra_deg)
-        ends_b = np.array([segs.start[i], segs.end[i]], float)
-        # as FuzzySegments.lengths computes it (same digits), for this row only
-        length = float(np.linalg.norm((segs.end[i] - segs.start[i])[None], axis=1)[0])
-        geom = (float(self.origin[0]), float(self.origin[1]), float(self.cell_size),
-                int(self.shape[1]))
+        ends_b = self._ends
+        ends_b[0] = segs.start[i]
+        ends_b[1] = segs.end[i]
+        # as FuzzySegments.lengths computes it (np.linalg.norm: the same digits), this row only
+        dx, dy = ends_b[1, 0] - ends_b[0, 0], ends_b[1, 1] - ends_b[0, 1]
+        length = math.sqrt(dx * dx + dy * dy)
         obs = (float(segs.rho[i]), float(segs.theta[i]), tr, float(k_th), float(s_th), ends_b,
                float(cfg.extent_margin + cfg.extent_margin_rel * length))
-        cells, h, c, k, s, low, h2, c2, k2, s2 = _sensor_model(
-            self._band_arrays[kind], geom, obs, (int(r0), int(r1), int(c0), int(c1)),
+        cells, o = _sensor_model(
+            self._band_arrays[kind], self._geom, obs, (int(r0), int(r1), int(c0), int(c1)),
             (off_x, off_y, float(cfg.cell_spread)),
             (self._scratch, self._touched, self._memo, self._marks), self._two)
-        return SensorModel(cells, h, c, k, s, low, observation_floor(length, cfg), h2, c2, k2,
-                           s2)
+        return SensorModel(cells, o[0], o[1], o[2], o[3], o[4], observation_floor(length, cfg),
+                           o[5], o[6], o[7], o[8])
