@@ -24,7 +24,10 @@ in ρ + support(tρ'). The entries are kept per block of ``BLOCK`` × ``BLOCK`` 
 block, per segment (ascending) and by distance, so that a query reads only the blocks of
 the active window and, in each, the distance run of each segment seen there: the cost
 follows the window, not the grid or the map. Per cell the segments still come in ascending
-order, so the union is the one a scan of every segment gives. Built once per map and sensor
+order, so the union is the one a scan of every segment gives. A query skips, before reading
+any entry, a pair whose distance range cannot reach ρ, a segment whose extent cannot hold
+the observed end points from any cell, and a pair whose block fails the extent check from
+every cell (bounds looser than the exact tests, which decide the rest: same output). Built once per map and sensor
 kind (materials: the laser sees and is blocked by ``wall``, is blocked by ``dark`` and
 passes ``glass``; sonar sees everything).
 """
