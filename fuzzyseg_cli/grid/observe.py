@@ -27,9 +27,9 @@ follows the window, not the grid or the map. Per cell the segments still come in
 order, so the union is the one a scan of every segment gives. A query skips, before reading
 any entry, a pair whose distance range cannot reach ρ, a segment whose extent cannot hold
 the observed end points from any cell, and a pair whose block fails the extent check from
-every cell (bounds looser than the exact tests, which decide the rest: same output). Built once per map and sensor
-kind (materials: the laser sees and is blocked by ``wall``, is blocked by ``dark`` and
-passes ``glass``; sonar sees everything).
+every cell (bounds looser than the exact tests, which decide the rest: same output).
+Built once per map and sensor kind (materials: the laser sees and is blocked by ``wall``,
+is blocked by ``dark`` and passes ``glass``; sonar sees everything).
 """
 
 from __future__ import annotations
