@@ -236,7 +236,18 @@ def _jit(fn):  # noqa: ANN001, ANN202
     return njit(cache=True, inline="always")(fn)
 
 
-wrap = _jit(geometry.wrap)  # the angle wrapping of geometry.wrap, compiled
+_TWO_PI = geometry.TWO_PI
+
+
+@_jit
+def wrap(a: float) -> float:
+    """:func:`~fuzzyseg_cli.geometry.wrap` compiled, to the last bit: ``(a + π) % 2π − π``,
+    with the remainder (a library call) taken only when ``a + π`` lies outside [0, 2π),
+    where it is ``a + π`` itself."""
+    x = a + math.pi
+    if 0.0 <= x < _TWO_PI:
+        return x - math.pi
+    return x % _TWO_PI - math.pi
 
 
 @_jit

@@ -373,3 +373,27 @@ def test_tracking_takes_the_heading_of_the_prior_hypothesis() -> None:
     g.core[r - 1:r + 2, c - 1:c + 2] = math.radians(50)
     g.support[r - 1:r + 2, c - 1:c + 2] = math.radians(70)
     assert abs(estimate(g, cfg, prior).pose[2] - math.radians(10)) < 1e-4
+
+
+def test_compiled_wrap_equals_geometry_wrap_to_the_bit() -> None:
+    from numba import njit
+
+    from fuzzyseg_cli.geometry import TWO_PI
+    from fuzzyseg_cli.geometry import wrap as py_wrap
+    from fuzzyseg_cli.grid.belief import wrap
+
+    @njit
+    def all_wrapped(a: np.ndarray) -> np.ndarray:
+        out = np.empty_like(a)
+        for i in range(len(a)):
+            out[i] = wrap(a[i])
+        return out
+
+    rng = np.random.default_rng(1)
+    edges = [math.pi, -math.pi, TWO_PI, -TWO_PI, 1e-20, -1e-20, 0.0, -0.0, 1e300, -1e300,
+             np.nextafter(math.pi, 0), np.nextafter(-math.pi, 0), np.nextafter(math.pi, 4),
+             3 * math.pi, -3 * math.pi, math.inf, -math.inf, math.nan]
+    a = np.concatenate([rng.uniform(-20, 20, 100_000), rng.uniform(-4, 4, 100_000), edges])
+    got, want = all_wrapped(a), py_wrap(a)
+    assert np.array_equal(got, want, equal_nan=True)
+    assert np.array_equal(np.signbit(got), np.signbit(want))
