@@ -103,29 +103,29 @@ def _shift(h, c, k, s, b, ox, oy, rows, cols, cs, dx, dy, dth, h_floor,
 
 
 @njit(cache=True)
-def _shift2(h, c, k, s, h2, c2, k2, s2, b, ox, oy, rows, cols, cs, dx, dy, dth, h_floor,
-            r0, r1, c0, c1, w0, w1, v0, v1):  # noqa: ANN001, ANN202
-    """``_shift`` for two hypotheses per cell: both slots move, each along its own headings,
-    and land by :func:`~fuzzyseg_cli.grid.belief.insert2` (a disjoint one keeps the second
-    slot instead of becoming the bias)."""
-    oh, oc = h[w0:w1, v0:v1].copy(), c[w0:w1, v0:v1].copy()
-    ok, os_ = k[w0:w1, v0:v1].copy(), s[w0:w1, v0:v1].copy()
-    nox, noy = ox[w0:w1, v0:v1].copy(), oy[w0:w1, v0:v1].copy()
-    oh2, oc2 = h2[w0:w1, v0:v1].copy(), c2[w0:w1, v0:v1].copy()
-    ok2, os2 = k2[w0:w1, v0:v1].copy(), s2[w0:w1, v0:v1].copy()
-    ob = b[w0:w1, v0:v1].copy()
-    a0, a1, e0, e1 = r0 - w0, r1 - w0, c0 - v0, c1 - v0
-    oh[a0:a1, e0:e1] = h_floor
-    oc[a0:a1, e0:e1] = 0.0
-    ok[a0:a1, e0:e1] = FULL
-    os_[a0:a1, e0:e1] = FULL
-    oh2[a0:a1, e0:e1] = 0.0
-    nox[a0:a1, e0:e1] = 0.0
-    noy[a0:a1, e0:e1] = 0.0
+def _shift2_rows(h, c, k, s, h2, c2, k2, s2, b, ox, oy, oh, oc, ok, os_, oh2, oc2, ok2, os2,
+                 ob, nox, noy, skip, fill, rows, cols, cs, dx, dy, dth, h_floor, r0, r1, c0,
+                 c1, w0, w1, v0, v1, q0, q1):  # noqa: ANN001, ANN202
+    """The moves of ``_shift2`` from the source rows q0..q1-1 (of the moved rectangle rows
+    r0..r1-1, cols c0..c1-1) into the block copies ``oh``… (rows w0..w1-1, cols v0..v1-1).
+    Sources marked in ``skip`` land only on targets marked in ``fill`` (both over the moved
+    rectangle), whose results ``_fill_uniform`` writes: landings there are left out.
+    A full heading set's samples are those of the last such source with the same heading
+    centre and sub-cell offset (``_ring_table``) when every one lands the same whole-cell
+    step from any source. Returns True when a target falls outside the block."""
     dist = math.hypot(dx, dy)
-    outside = False  # a target outside the block: nothing is written
-    for r in range(r0, r1):
+    outside = False
+    use = skip.shape[0] > 0
+    nf = 1
+    if FULL * dist > 0.25 * cs:
+        nf = int(math.ceil(2.0 * FULL * dist / (0.5 * cs))) + 1
+    tx, ty = np.empty(nf, np.int64), np.empty(nf, np.int64)
+    tsx, tsy = np.empty(nf), np.empty(nf)
+    key_c, key_x, key_y, exact = np.nan, np.nan, np.nan, False
+    for r in range(q0, q1):
         for q in range(c0, c1):
+            if use and skip[r - r0, q - c0]:
+                continue
             for slot in range(2):
                 if slot == 0:
                     hq, cq, kq, sq = h[r, q], float(c[r, q]), float(k[r, q]), float(s[r, q])
@@ -138,6 +138,17 @@ def _shift2(h, c, k, s, h2, c2, k2, s2, b, ox, oy, rows, cols, cs, dx, dy, dth, 
                 if width * dist > 0.25 * cs:
                     n = int(math.ceil(2.0 * width * dist / (0.5 * cs))) + 1
                 nc = wrap(cq + dth)
+                if kq >= FULL:
+                    x, y = float(ox[r, q]), float(oy[r, q])
+                    if cq != key_c or x != key_x or y != key_y:
+                        key_c, key_x, key_y = cq, x, y
+                        exact = _ring_table(cq, x, y, dx, dy, cs, tx, ty, tsx, tsy)
+                    if exact:  # every sample carries the whole height (μ = 1)
+                        outside |= _full_moves(oh, oc, ok, os_, oh2, oc2, ok2, os2, ob, nox,
+                                               noy, skip, fill, r, q, x, y, hq * 1.0, nc, kq,
+                                               sq, tx, ty, tsx, tsy, h_floor, rows, cols, r0,
+                                               r1, c0, c1, w0, w1, v0, v1)
+                        continue
                 for i in range(n):
                     th = cq if n == 1 else cq - width + 2.0 * width * i / (n - 1)
                     val = hq * trap_mu(cq, kq, sq, th)
@@ -152,6 +163,8 @@ def _shift2(h, c, k, s, h2, c2, k2, s2, b, ox, oy, rows, cols, cs, dx, dy, dth, 
                         continue
                     if tr < w0 or tr >= w1 or tc < v0 or tc >= v1:
                         outside = True
+                        continue
+                    if use and r0 <= tr < r1 and c0 <= tc < c1 and fill[tr - r0, tc - c0]:
                         continue
                     ex, ey = fx - tc, fy - tr
                     tr -= w0
@@ -178,13 +191,246 @@ def _shift2(h, c, k, s, h2, c2, k2, s2, b, ox, oy, rows, cols, cs, dx, dy, dth, 
                     oh2[tr, tc], oc2[tr, tc], ok2[tr, tc], os2[tr, tc] = a[4], a[5], a[6], a[7]
                     if a[8] > ob[tr, tc]:
                         ob[tr, tc] = a[8]
-    if outside:
-        return False
-    h[w0:w1, v0:v1], c[w0:w1, v0:v1], k[w0:w1, v0:v1], s[w0:w1, v0:v1] = oh, oc, ok, os_
-    h2[w0:w1, v0:v1], c2[w0:w1, v0:v1], k2[w0:w1, v0:v1] = oh2, oc2, ok2
-    s2[w0:w1, v0:v1], b[w0:w1, v0:v1] = os2, ob
-    ox[w0:w1, v0:v1], oy[w0:w1, v0:v1] = nox, noy
-    return True
+    return outside
+
+
+@njit(cache=True)
+def _full_moves(oh, oc, ok, os_, oh2, oc2, ok2, os2, ob, nox, noy, skip, fill, r, q, x, y, val,
+                nc, kq, sq, tx, ty, tsx, tsy, h_floor, rows, cols, r0, r1, c0, c1, w0, w1, v0,
+                v1):  # noqa: ANN001, ANN202
+    """``_shift2_rows``' moves of the full heading set ``val``·T(nc, kq, sq) of source
+    (r, q), sub-cell offset (x, y), by the samples of ``_ring_table``; True when a target
+    falls outside the block."""
+    use = skip.shape[0] > 0
+    outside = False
+    n = len(tx)
+    for i in range(n):
+        tc, tr = q + tx[i], r + ty[i]
+        if tr < 0 or tr >= rows or tc < 0 or tc >= cols:
+            continue
+        if tr < w0 or tr >= w1 or tc < v0 or tc >= v1:
+            outside = True
+            continue
+        if use and r0 <= tr < r1 and c0 <= tc < c1 and fill[tr - r0, tc - c0]:
+            continue
+        ex, ey = (q + x + tsx[i]) - tc, (r + y + tsy[i]) - tr
+        tr -= w0
+        tc -= v0
+        t1 = oh[tr, tc]
+        if t1 <= h_floor:
+            oh[tr, tc], oc[tr, tc], ok[tr, tc], os_[tr, tc] = val, nc, kq, sq
+            nox[tr, tc], noy[tr, tc] = ex, ey
+            continue
+        same = overlaps(oc[tr, tc], ok[tr, tc], os_[tr, tc], nc, kq, sq)
+        if same and n == 1 and val > t1:
+            oh[tr, tc], oc[tr, tc], ok[tr, tc], os_[tr, tc] = val, nc, kq, sq
+            nox[tr, tc], noy[tr, tc] = ex, ey
+            if oh2[tr, tc] > 0.0 and overlaps(nc, kq, sq, oc2[tr, tc], ok2[tr, tc],
+                                              os2[tr, tc]):
+                oh2[tr, tc] = 0.0
+            continue
+        a = insert2(t1, oc[tr, tc], ok[tr, tc], os_[tr, tc], oh2[tr, tc], oc2[tr, tc],
+                    ok2[tr, tc], os2[tr, tc], val, nc, kq, sq, 0.0)
+        if a[0] > t1:
+            nox[tr, tc], noy[tr, tc] = ex, ey
+        oh[tr, tc], oc[tr, tc], ok[tr, tc], os_[tr, tc] = a[0], a[1], a[2], a[3]
+        oh2[tr, tc], oc2[tr, tc], ok2[tr, tc], os2[tr, tc] = a[4], a[5], a[6], a[7]
+        if a[8] > ob[tr, tc]:
+            ob[tr, tc] = a[8]
+    return outside
+
+
+@njit(cache=True, inline="always")
+def _ring_table(cq, ox, oy, dx, dy, cs, tx, ty, tsx, tsy):  # noqa: ANN001, ANN202
+    """The samples of a full heading set at centre ``cq`` with sub-cell offset (ox, oy)
+    (``_shift2_rows``): per sample its whole-cell col and row steps ``tx``, ``ty`` and its
+    col and row moves ``tsx``, ``tsy`` [cells]; True when every sample lands that whole-cell
+    step from any source (no move within 1e-7 of a rounding boundary)."""
+    n = len(tx)
+    width = FULL
+    exact = abs(ox) <= 1.0 and abs(oy) <= 1.0
+    for i in range(n):
+        th = cq if n == 1 else cq - width + 2.0 * width * i / (n - 1)
+        ct, st = math.cos(th), math.sin(th)
+        sx = (ct * dx - st * dy) / cs
+        sy = (st * dx + ct * dy) / cs
+        ux, uy = ox + sx + 0.5, oy + sy + 0.5
+        if (abs(ux - math.floor(ux + 0.5)) < 1e-7 or abs(uy - math.floor(uy + 0.5)) < 1e-7
+                or abs(sx) > 1e6 or abs(sy) > 1e6):
+            exact = False
+        tx[i], ty[i] = int(math.floor(ux)), int(math.floor(uy))
+        tsx[i], tsy[i] = sx, sy
+    return exact
+
+
+@njit(cache=True, inline="always")
+def _ring(cq, ox, oy, dx, dy, cs):  # noqa: ANN001, ANN202
+    """Where a full heading set at heading centre ``cq`` with sub-cell offset (ox, oy)
+    moves (``_shift2_rows``' samples): the number of samples, the sample that lands first
+    on a target all of whose sources are alike (the one from the source earliest in
+    row-major order: largest row step, then largest col step, then first), its whole-cell
+    col and row steps and its col and row moves [cells], and whether every sample lands the
+    same whole-cell step away from any source (no move within 1e-7 of a rounding
+    boundary)."""
+    dist = math.hypot(dx, dy)
+    width = FULL
+    n = 1
+    if width * dist > 0.25 * cs:
+        n = int(math.ceil(2.0 * width * dist / (0.5 * cs))) + 1
+    best, bx, by, sx_, sy_ = -1, 0, 0, 0.0, 0.0
+    exact = True
+    for i in range(n):
+        th = cq if n == 1 else cq - width + 2.0 * width * i / (n - 1)
+        ct, st = math.cos(th), math.sin(th)
+        sx = (ct * dx - st * dy) / cs
+        sy = (st * dx + ct * dy) / cs
+        ux, uy = ox + sx + 0.5, oy + sy + 0.5
+        if (abs(ux - math.floor(ux + 0.5)) < 1e-7 or abs(uy - math.floor(uy + 0.5)) < 1e-7
+                or abs(sx) > 1e6 or abs(sy) > 1e6):
+            exact = False
+        tx, ty = int(math.floor(ux)), int(math.floor(uy))
+        if best < 0 or ty > by or (ty == by and tx > bx):
+            best, bx, by, sx_, sy_ = i, tx, ty, sx, sy
+    return n, best, bx, by, sx_, sy_, exact and abs(ox) <= 1.0 and abs(oy) <= 1.0
+
+
+@njit(cache=True)
+def _uniform_masks(h, c, k, s, h2, b, ox, oy, h_floor, dx, dy, cs, reach, r0, r1, c0, c1
+                   ):  # noqa: ANN001, ANN202
+    """For ``_shift2``'s moved rectangle rows r0..r1-1, cols c0..c1-1: ``fill``, the cells
+    every cell within ``reach`` of which (all inside the rectangle) is a plain full heading
+    set alike (one hypothesis above its bias, full set, the same height, heading centre
+    and sub-cell offset, moving the same whole-cell steps from anywhere); and ``skip``, the
+    cells every cell within ``reach`` of which is in ``fill``. Every move landing on a
+    ``fill`` cell comes from a plain cell like it (moves land within ``reach``), so its
+    result is known (``_fill_uniform``); a ``skip`` cell lands on ``fill`` cells only.
+    Also returns the number of ``fill`` cells."""
+    nr, nc_ = r1 - r0, c1 - c0
+    f32full = np.float32(FULL)
+    plain = np.zeros((nr, nc_), np.bool_)
+    last, lx, ly, ok_last = np.nan, np.nan, np.nan, False
+    many = 0
+    for r in range(r0, r1):
+        for q in range(c0, c1):
+            hq = h[r, q]
+            if (k[r, q] == f32full and s[r, q] == f32full and hq > b[r, q] and hq > h_floor
+                    and (h2[r, q] <= b[r, q] or h2[r, q] <= h_floor)):
+                cq, x, y = float(c[r, q]), float(ox[r, q]), float(oy[r, q])
+                if cq != last or x != lx or y != ly:
+                    last, lx, ly = cq, x, y
+                    ok_last = _ring(cq, x, y, dx, dy, cs)[6]
+                plain[r - r0, q - c0] = ok_last
+                many += ok_last
+    if many < (2 * reach + 1) ** 2:  # no cell can be in ``fill``
+        return np.zeros((0, 0), np.bool_), np.zeros((0, 0), np.bool_), 0
+    # rows: cells whose row neighbours within reach are plain and alike
+    run = np.zeros((nr, nc_), np.int32)  # length of the alike run ending here (from the left)
+    ahead = np.zeros((nr, nc_), np.int32)  # ... and starting here (to the right)
+    for i in range(nr):
+        r = r0 + i
+        for j in range(nc_):
+            if plain[i, j]:
+                q = c0 + j
+                if j > 0 and plain[i, j - 1] and _alike(h, c, ox, oy, r, q - 1, r, q):
+                    run[i, j] = run[i, j - 1] + 1
+                else:
+                    run[i, j] = 1
+        for j in range(nc_ - 1, -1, -1):
+            if plain[i, j]:
+                q = c0 + j
+                if (j < nc_ - 1 and plain[i, j + 1]
+                        and _alike(h, c, ox, oy, r, q + 1, r, q)):
+                    ahead[i, j] = ahead[i, j + 1] + 1
+                else:
+                    ahead[i, j] = 1
+    row_ok = np.zeros((nr, nc_), np.bool_)
+    for i in range(nr):
+        for j in range(nc_):
+            row_ok[i, j] = run[i, j] > reach and ahead[i, j] > reach
+    # cols: and so are the rows within reach, alike this one
+    fill = np.zeros((nr, nc_), np.bool_)
+    count = 0
+    for j in range(nc_):
+        q = c0 + j
+        up = 0
+        for i in range(nr):
+            r = r0 + i
+            if row_ok[i, j] and up > 0 and _alike(h, c, ox, oy, r - 1, q, r, q):
+                up += 1
+            elif row_ok[i, j]:
+                up = 1
+            else:
+                up = 0
+            run[i, j] = up
+        down = 0
+        for i in range(nr - 1, -1, -1):
+            r = r0 + i
+            if row_ok[i, j] and down > 0 and _alike(h, c, ox, oy, r + 1, q, r, q):
+                down += 1
+            elif row_ok[i, j]:
+                down = 1
+            else:
+                down = 0
+            if run[i, j] > reach and down > reach:
+                fill[i, j] = True
+                count += 1
+    skip = _erode(fill, reach)
+    return fill, skip, count
+
+
+@njit(cache=True, inline="always")
+def _alike(h, c, ox, oy, r, q, t, u):  # noqa: ANN001, ANN202
+    return (h[r, q] == h[t, u] and c[r, q] == c[t, u] and ox[r, q] == ox[t, u]
+            and oy[r, q] == oy[t, u])
+
+
+@njit(cache=True)
+def _erode(m, reach):  # noqa: ANN001, ANN202
+    """The cells of ``m`` all of whose cells within ``reach`` (Chebyshev) are in ``m``."""
+    nr, nc_ = m.shape
+    a = np.zeros((nr, nc_), np.bool_)
+    for i in range(nr):
+        run = 0
+        for j in range(nc_):
+            run = run + 1 if m[i, j] else 0
+            if run > 2 * reach:
+                a[i, j - reach] = True
+    out = np.zeros((nr, nc_), np.bool_)
+    for j in range(nc_):
+        run = 0
+        for i in range(nr):
+            run = run + 1 if a[i, j] else 0
+            if run > 2 * reach:
+                out[i - reach, j] = True
+    return out
+
+
+@njit(cache=True)
+def _fill_uniform(h, c, k, s, ox, oy, oh, oc, ok, os_, oh2, nox, noy, fill, dx, dy, dth, cs,
+                  r0, c0, w0, v0):  # noqa: ANN001, ANN202
+    """The result of ``_shift2_rows`` on the ``fill`` cells (``_uniform_masks``): every
+    move landing there carries the cell's own height and full set (the heading turned by
+    ``dth``), the second slot stays empty and the bias as it was; the sub-cell offset is
+    that of the first landing (``_ring``)."""
+    nr, nc_ = fill.shape
+    last, lx, ly = np.nan, np.nan, np.nan
+    bx, by, sx, sy = 0, 0, 0.0, 0.0
+    for i in range(nr):
+        for j in range(nc_):
+            if not fill[i, j]:
+                continue
+            r, q = r0 + i, c0 + j
+            cq, x, y = float(c[r, q]), float(ox[r, q]), float(oy[r, q])
+            if cq != last or x != lx or y != ly:
+                last, lx, ly = cq, x, y
+                _, _, bx, by, sx, sy, _ = _ring(cq, x, y, dx, dy, cs)
+            tr, tc = r - w0, q - v0
+            oh[tr, tc], oc[tr, tc] = h[r, q], wrap(cq + dth)
+            ok[tr, tc], os_[tr, tc] = k[r, q], s[r, q]
+            oh2[tr, tc] = 0.0
+            # the first landing's source: (r - by, q - bx), offset as this cell's
+            nox[tr, tc] = ((q - bx) + ox[r, q] + sx) - q
+            noy[tr, tc] = ((r - by) + oy[r, q] + sy) - r
 
 
 @njit(cache=True)
@@ -256,13 +502,18 @@ def _dilate(arrays: tuple[np.ndarray, ...], radius: int,
     after slot 1): two."""
     r0, r1, c0, c1 = window
     rows_pass = _dilate_rows if len(arrays) == 6 else _dilate_rows2
-    rows_pass(*arrays, radius, r0, r1, c0, c1)
+    # each row's result reads only that row: the rows go in chunks (a signal handler runs
+    # between compiled calls)
+    step = max(1, _CHUNK // (4 * (2 * radius + 1) * max(c1 - c0, r1 - r0, 1)))
+    for q0 in range(r0, r1, step):
+        rows_pass(*arrays, radius, q0, min(r1, q0 + step), c0, c1)
     # the columns: the rows pass on contiguous transposed copies of the rows within reach
     # (clipped at the grid's edges as the grid clips them), written back in place
     rows = arrays[0].shape[0]
     e0, e1 = max(0, r0 - radius), min(rows, r1 + radius)
     parts = tuple(np.ascontiguousarray(a[e0:e1, c0:c1].T) for a in arrays)
-    rows_pass(*parts, radius, 0, c1 - c0, r0 - e0, r1 - e0)
+    for q0 in range(0, c1 - c0, step):
+        rows_pass(*parts, radius, q0, min(c1 - c0, q0 + step), r0 - e0, r1 - e0)
     for a, p in zip(arrays, parts, strict=True):
         a[r0:r1, c0:c1] = p[:, r0 - e0:r1 - e0].T
 
@@ -404,12 +655,9 @@ def predict(grid: PossibilityGrid, delta: np.ndarray, config: GridConfig,
     else:
         arrays = (grid.height, grid.heading, grid.core, grid.support, grid.height2,
                   grid.heading2, grid.core2, grid.support2, grid.offset_x, grid.offset_y)
-        args = (grid.height, grid.heading, grid.core, grid.support, grid.height2,
-                grid.heading2, grid.core2, grid.support2, grid.bias, grid.offset_x,
-                grid.offset_y, rows, cols, cs, dx, dy, dth, hf, r0, r1, c0, c1)
-        if not _shift2(*args, *block):
-            _shift2(*args, 0, rows, 0, cols)
+        if not _shift2(grid, dx, dy, dth, hf, (r0, r1, c0, c1), block, reach):
             block = (0, rows, 0, cols)
+            _shift2(grid, dx, dy, dth, hf, (r0, r1, c0, c1), block, reach)
     if radius >= 1:
         _dilate(arrays, radius, (r0, r1, c0, c1))
     # the heading widening: every cell whose set is not full (outside the moved block,
@@ -425,6 +673,60 @@ def predict(grid: PossibilityGrid, delta: np.ndarray, config: GridConfig,
         widen_live(grid, tidied)  # and where the two slots merged or swapped
     grid.unfull = rect
     grid.blur_debt = debt
+
+
+_CHUNK = 2_000_000  # samples (moves of one heading) per compiled call: a SIGTERM waits
+#   for at most one call (~0.1 s)
+_UNIFORM_MIN = 10_000  # cells: a moved rectangle this large is searched for uniform regions
+
+
+def _shift2(grid: PossibilityGrid, dx: float, dy: float, dth: float, h_floor: float,
+            rect: tuple[int, int, int, int], block: tuple[int, int, int, int], reach: int
+            ) -> bool:
+    """Move the two-hypothesis belief's cells of ``rect`` (rows r0..r1-1, cols c0..c1-1)
+    by the increment ``(dx, dy)`` [m] and turn ``dth`` [rad], in place; every target must
+    lie in ``block``, which is computed aside and written back (cells outside keep what
+    they hold). Returns False, changing nothing, when a target falls outside ``block``.
+
+    Regions of alike full heading sets (total ignorance: every cell the same height, any
+    heading, ``_uniform_masks``) move onto themselves: their inner cells are written
+    directly. The source rows are moved in chunks of about ``_CHUNK`` samples, so that a
+    signal handler runs between compiled calls."""
+    r0, r1, c0, c1 = rect
+    w0, w1, v0, v1 = block
+    src = (grid.height, grid.heading, grid.core, grid.support, grid.height2, grid.heading2,
+           grid.core2, grid.support2, grid.bias, grid.offset_x, grid.offset_y)
+    h, c, k, s, h2, c2, k2, s2, b, ox, oy = src
+    rows, cols = h.shape
+    cs = grid.cell_size
+    (oh, oc, ok, os_, oh2, oc2, ok2, os2, ob, nox, noy) = (
+        a[w0:w1, v0:v1].copy() for a in (h, c, k, s, h2, c2, k2, s2, b, ox, oy))
+    moved = (slice(r0 - w0, r1 - w0), slice(c0 - v0, c1 - v0))
+    oh[moved], oc[moved], ok[moved], os_[moved] = h_floor, 0.0, FULL, FULL
+    oh2[moved], nox[moved], noy[moved] = 0.0, 0.0, 0.0
+    if r0 >= r1 or c0 >= c1:
+        return True
+    none = np.zeros((0, 0), np.bool_)
+    fill, skip = none, none
+    if (r1 - r0) * (c1 - c0) >= _UNIFORM_MIN:
+        fill, skip, count = _uniform_masks(h, c, k, s, h2, b, ox, oy, h_floor, dx, dy, cs,
+                                           reach, r0, r1, c0, c1)
+        if count == 0:
+            fill, skip = none, none
+    dist = math.hypot(dx, dy)
+    per_cell = 2.0 * (math.ceil(2.0 * FULL * dist / (0.5 * cs)) + 1)  # samples, at most
+    step = max(1, int(_CHUNK / (per_cell * (c1 - c0))))
+    for q0 in range(r0, r1, step):
+        if _shift2_rows(h, c, k, s, h2, c2, k2, s2, b, ox, oy, oh, oc, ok, os_, oh2, oc2,
+                        ok2, os2, ob, nox, noy, skip, fill, rows, cols, cs, dx, dy, dth,
+                        h_floor, r0, r1, c0, c1, w0, w1, v0, v1, q0, min(r1, q0 + step)):
+            return False
+    if fill.size:
+        _fill_uniform(h, c, k, s, ox, oy, oh, oc, ok, os_, oh2, nox, noy, fill, dx, dy, dth,
+                      cs, r0, c0, w0, v0)
+    for a, o in zip(src, (oh, oc, ok, os_, oh2, oc2, ok2, os2, ob, nox, noy), strict=True):
+        a[w0:w1, v0:v1] = o
+    return True
 
 
 def _union(a: tuple[int, int, int, int], b: tuple[int, int, int, int]

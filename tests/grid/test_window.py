@@ -232,3 +232,51 @@ def test_window_sees_what_an_update_lifts_outside_the_live_cells(belief: str) ->
     assert update(g, model, config, window) == (0.9985, True)
     assert g.height[10, 13] > thr
     assert active_window(g, thr, margin) == whole_window(g, thr, margin) == (7, 14, 7, 17)
+
+
+def _ignorance(rng: np.random.Generator, shape: tuple[int, int]) -> PossibilityGrid:
+    """Total ignorance after a first observation: most cells alike (one height, any
+    heading), a few regions of another height, cells the observation touched (heading
+    sets, biases, second hypotheses) and some with sub-cell offsets."""
+    f32 = np.float32
+    g = PossibilityGrid(0.1, (-1.0, 2.0), np.full(shape, 0.25, f32), np.zeros(shape, f32),
+                        np.full(shape, FULL, f32), np.full(shape, FULL, f32),
+                        np.full(shape, 1e-3, f32))
+    rows, cols = shape
+    g.height[10:40, 20:70] = 0.5
+    g.heading[60:90, 30:60] = 0.3  # alike, another centre
+    g.offset_x[70:100, 80:120], g.offset_y[70:100, 80:120] = 0.25, -0.125
+    touched = rng.uniform(0, 1, shape) < 0.0005
+    touched[5:15, 100:140] = True
+    n = int(touched.sum())
+    g.height[touched] = rng.uniform(0, 1, n)
+    g.heading[touched] = rng.uniform(-math.pi, math.pi, n)
+    g.core[touched] = rng.uniform(0, 0.4, n)
+    g.support[touched] = g.core[touched] + 0.2
+    g.height2[touched] = g.height[touched] * rng.uniform(0, 1, n) * (rng.uniform(0, 1, n) < 0.5)
+    g.heading2[touched] = g.heading[touched] + math.pi
+    g.core2[touched], g.support2[touched] = 0.1, 0.2
+    g.bias[rng.uniform(0, 1, shape) < 0.0005] = 0.6  # above the height: not moved
+    return g
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_predict_from_ignorance_equals_whole_grid(seed: int,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """Regions of alike full heading sets are written directly, and the moves are made in
+    chunks of rows: the grids equal the whole-grid reference to the digit, cycle after
+    cycle (the offsets the first move leaves are alike again)."""
+    import importlib
+
+    monkeypatch.setattr(importlib.import_module("fuzzyseg_cli.grid.predict"), "_CHUNK", 20_000)
+    rng = np.random.default_rng(seed)
+    config = dataclasses.replace(GridConfig(), blur_min=0.04)
+    new = _ignorance(rng, (110, 150))
+    old = new.copy()
+    rows, cols = new.shape
+    # (a move of round numbers lands some sample on a rounding boundary: no region is alike)
+    for delta in ([0.7123, 0.0517, 0.2], [0.0, 0.0, 0.0], [-0.3117, 0.4213, -0.5],
+                  [0.7, 0.05, 0.2], [0.0011, 0.0, 0.01], [1.2034, -0.3021, 0.1]):
+        predict(new, np.array(delta), config, (0, rows, 0, cols))
+        whole_predict.predict(old, np.array(delta), config, (0, rows, 0, cols))
+        _same(new, old)
