@@ -308,19 +308,14 @@ def _uniform_masks(h, c, k, s, h2, b, ox, oy, h_floor, dx, dy, cs, reach, r0, r1
     nr, nc_ = r1 - r0, c1 - c0
     f32full = np.float32(FULL)
     plain = np.zeros((nr, nc_), np.bool_)
-    last, lx, ly, ok_last = np.nan, np.nan, np.nan, False
     many = 0
     for r in range(r0, r1):
         for q in range(c0, c1):
             hq = h[r, q]
             if (k[r, q] == f32full and s[r, q] == f32full and hq > b[r, q] and hq > h_floor
                     and (h2[r, q] <= b[r, q] or h2[r, q] <= h_floor)):
-                cq, x, y = float(c[r, q]), float(ox[r, q]), float(oy[r, q])
-                if cq != last or x != lx or y != ly:
-                    last, lx, ly = cq, x, y
-                    ok_last = _ring(cq, x, y, dx, dy, cs)[6]
-                plain[r - r0, q - c0] = ok_last
-                many += ok_last
+                plain[r - r0, q - c0] = True
+                many += 1
     if many < (2 * reach + 1) ** 2:  # no cell can be in ``fill``
         return np.zeros((0, 0), np.bool_), np.zeros((0, 0), np.bool_), 0
     # rows: cells whose row neighbours within reach are plain and alike
@@ -374,6 +369,18 @@ def _uniform_masks(h, c, k, s, h2, b, ox, oy, h_floor, dx, dy, cs, reach, r0, r1
             if run[i, j] > reach and down > reach:
                 fill[i, j] = True
                 count += 1
+    # every fill cell's samples must land the same whole-cell steps from any source (the
+    # fill cells of one region share their heading centre and offset: few to check)
+    last, lx, ly = np.nan, np.nan, np.nan
+    for i in range(nr):
+        for j in range(nc_):
+            if fill[i, j]:
+                r, q = r0 + i, c0 + j
+                cq, x, y = float(c[r, q]), float(ox[r, q]), float(oy[r, q])
+                if cq != last or x != lx or y != ly:
+                    last, lx, ly = cq, x, y
+                    if not _ring(cq, x, y, dx, dy, cs)[6]:
+                        return np.zeros((0, 0), np.bool_), np.zeros((0, 0), np.bool_), 0
     skip = _erode(fill, reach)
     return fill, skip, count
 
