@@ -295,8 +295,8 @@ def _ring(cq, ox, oy, dx, dy, cs):  # noqa: ANN001, ANN202
 
 
 @njit(cache=True)
-def _uniform_masks(h, c, k, s, h2, b, ox, oy, h_floor, dx, dy, cs, reach, r0, r1, c0, c1
-                   ):  # noqa: ANN001, ANN202
+def _uniform_masks(h, c, k, s, h2, b, ox, oy, h_floor, dx, dy, cs, reach, r0, r1, c0, c1,
+                   fill, skip):  # noqa: ANN001, ANN202
     """For ``_shift2``'s moved rectangle rows r0..r1-1, cols c0..c1-1: ``fill``, the cells
     every cell within ``reach`` of which (all inside the rectangle) is a plain full heading
     set alike (one hypothesis above its bias, full set, the same height, heading centre
@@ -304,7 +304,8 @@ def _uniform_masks(h, c, k, s, h2, b, ox, oy, h_floor, dx, dy, cs, reach, r0, r1
     cells every cell within ``reach`` of which is in ``fill``. Every move landing on a
     ``fill`` cell comes from a plain cell like it (moves land within ``reach``), so its
     result is known (``_fill_uniform``); a ``skip`` cell lands on ``fill`` cells only.
-    Also returns the number of ``fill`` cells."""
+    Both are marked in the given masks (all False, the rectangle's shape); returns the
+    number of ``fill`` cells (0: use neither)."""
     nr, nc_ = r1 - r0, c1 - c0
     f32full = np.float32(FULL)
     plain = np.zeros((nr, nc_), np.bool_)
@@ -317,7 +318,7 @@ def _uniform_masks(h, c, k, s, h2, b, ox, oy, h_floor, dx, dy, cs, reach, r0, r1
                 plain[r - r0, q - c0] = True
                 many += 1
     if many < (2 * reach + 1) ** 2:  # no cell can be in ``fill``
-        return np.zeros((0, 0), np.bool_), np.zeros((0, 0), np.bool_), 0
+        return 0
     # rows: cells whose row neighbours within reach are plain and alike
     run = np.zeros((nr, nc_), np.int32)  # length of the alike run ending here (from the left)
     ahead = np.zeros((nr, nc_), np.int32)  # ... and starting here (to the right)
@@ -343,7 +344,6 @@ def _uniform_masks(h, c, k, s, h2, b, ox, oy, h_floor, dx, dy, cs, reach, r0, r1
         for j in range(nc_):
             row_ok[i, j] = run[i, j] > reach and ahead[i, j] > reach
     # cols: and so are the rows within reach, alike this one
-    fill = np.zeros((nr, nc_), np.bool_)
     count = 0
     for j in range(nc_):
         q = c0 + j
@@ -380,9 +380,9 @@ def _uniform_masks(h, c, k, s, h2, b, ox, oy, h_floor, dx, dy, cs, reach, r0, r1
                 if cq != last or x != lx or y != ly:
                     last, lx, ly = cq, x, y
                     if not _ring(cq, x, y, dx, dy, cs)[6]:
-                        return np.zeros((0, 0), np.bool_), np.zeros((0, 0), np.bool_), 0
-    skip = _erode(fill, reach)
-    return fill, skip, count
+                        return 0
+    _erode(fill, reach, skip)
+    return count
 
 
 @njit(cache=True, inline="always")
@@ -392,8 +392,9 @@ def _alike(h, c, ox, oy, r, q, t, u):  # noqa: ANN001, ANN202
 
 
 @njit(cache=True)
-def _erode(m, reach):  # noqa: ANN001, ANN202
-    """The cells of ``m`` all of whose cells within ``reach`` (Chebyshev) are in ``m``."""
+def _erode(m, reach, out):  # noqa: ANN001, ANN202
+    """Mark in ``out`` (all False) the cells of ``m`` all of whose cells within ``reach``
+    (Chebyshev) are in ``m``."""
     nr, nc_ = m.shape
     a = np.zeros((nr, nc_), np.bool_)
     for i in range(nr):
@@ -402,14 +403,12 @@ def _erode(m, reach):  # noqa: ANN001, ANN202
             run = run + 1 if m[i, j] else 0
             if run > 2 * reach:
                 a[i, j - reach] = True
-    out = np.zeros((nr, nc_), np.bool_)
     for j in range(nc_):
         run = 0
         for i in range(nr):
             run = run + 1 if a[i, j] else 0
             if run > 2 * reach:
                 out[i - reach, j] = True
-    return out
 
 
 @njit(cache=True)
@@ -716,8 +715,11 @@ def _shift2(grid: PossibilityGrid, dx: float, dy: float, dth: float, h_floor: fl
     none = np.zeros((0, 0), np.bool_)
     fill, skip = none, none
     if (r1 - r0) * (c1 - c0) >= _UNIFORM_MIN:
-        fill, skip, count = _uniform_masks(h, c, k, s, h2, b, ox, oy, h_floor, dx, dy, cs,
-                                           reach, r0, r1, c0, c1)
+        # (the masks are allocated here: a compiled call returns no new array, which a
+        # signal handler raising while it is handed over could leave half-made)
+        fill, skip = (np.zeros((r1 - r0, c1 - c0), np.bool_) for _ in range(2))
+        count = _uniform_masks(h, c, k, s, h2, b, ox, oy, h_floor, dx, dy, cs, reach, r0, r1,
+                               c0, c1, fill, skip)
         if count == 0:
             fill, skip = none, none
     dist = math.hypot(dx, dy)
