@@ -300,6 +300,28 @@ class GridConfig:
     #   leaving one log out over Intel, Freiburg 101, Seattle, Belgioioso (all starts): 0.1
     #   against 0.3 helped Intel (from 100: max 7.06 -> 0.63 m) and Freiburg (from 0: 1.56 ->
     #   0.57 m, from 100: 1.42 -> 0.60 m), left Seattle and Belgioioso unchanged
+    track_gate: float = 0.5  # -, while tracking, an observation that would lower the prior's
+    #   hypothesis (``track_level`` and up) below this share of its height before it, relative
+    #   to the peak, is not applied (gated against the tracked pose, not only against the
+    #   whole belief) and counts as an outlier (0 = off). Belgioioso from 0 / 100, scan 186:
+    #   one wall seen with a 138 deg turned hypothesis at the same place took the true pose
+    #   from 1.0 to 0.15 of the peak, and the estimate flipped (docs/method.md 5.7)
+    recover_share: float = 0.9  # -, while tracking, when the observations not applied (outlier
+    #   gate or track_gate) hold more than this share of an update's readings (k), and are at
+    #   least recover_min, the odometry of the step is taken as wrong: every heading set is
+    #   widened by recover_heading_deg, every position by the step's length, and the rejected
+    #   observations are offered again (1 = off). Seattle from 0, scan 26 -> 27: the odometry
+    #   freezes while the robot turns 80.6 deg and 4 of 4 observations fit nowhere. At 0.5 it
+    #   also fired on Belgioioso's scan 186 (3 of 5 segments the map lacks, odometry right)
+    #   and the widened belief let them pull the pose 1.2 m / 45 deg off
+    recover_min: int = 2  # -, ... at least this many observations not applied
+    recover_heading_deg: float = 90.0  # deg, heading widening (core and support) of that
+    #   re-prediction: the largest turn an odometry step is assumed to miss
+    standing_fit: float = 0.3  # -, a scan taken while the odometry has not moved at all since
+    #   the last update is not processed (update_min_d); converged then needs segments holding
+    #   this share of its readings (k) to match a map segment at the estimate (refine's
+    #   matching; 0 = off). Seattle from 0, scan 27: the odometry froze while the robot
+    #   turned 80.6 deg, and the standing estimate was flagged converged 80.9 deg off
     refine: bool = True  # -, once converged, refine the pose by weighted least squares of the
     #   observed segments against the map segments they match (grid/refine.py)
     refine_prior: float = 0.05  # m, the refinement's prior on the grid's position (a corridor
@@ -381,7 +403,9 @@ RANGES: dict[str, tuple[str | float, float]] = {
     **{f"grid.{n}": (0.0, 1.0) for n in (
         "obs_floor", "window_threshold", "bias_floor", "height_floor", "outlier_gate",
         "conflict_to_bias", "peak_threshold", "box_threshold", "reliability_threshold",
-        "rival_ratio", "cell_spread", "converged_max_outliers", "track_level")},
+        "rival_ratio", "cell_spread", "converged_max_outliers", "track_level", "track_gate",
+        "recover_share", "standing_fit")},
+    "grid.recover_min": (1, math.inf), "grid.recover_heading_deg": (0.0, 180.0),
     "grid.height_floor": (POSITIVE, 1.0), "grid.peak_threshold": (POSITIVE, 1.0),
 }
 _ASCII_FLOAT = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?", re.ASCII)

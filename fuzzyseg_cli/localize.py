@@ -39,10 +39,10 @@ from .config import Config
 from .errors import FuzzysegError
 from .geometry import compose, relative, wrap_angle
 from .grid.belief import PossibilityGrid, active_window
-from .grid.estimate import Estimate, estimate
+from .grid.estimate import Estimate, estimate, tracked_height
 from .grid.observe import Observer
 from .grid.predict import predict
-from .grid.refine import refine_pose
+from .grid.refine import match_segments, refine_pose
 from .grid.update import moved_enough, update
 from .linemap import LineMap
 from .records import (
@@ -192,6 +192,31 @@ def gap_cycles(scan_stamps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return all_stamps[order], all_index[order]
 
 
+_APPLIED, _OUTLIER, _OFF_TRACK = 0, 1, 2  # what became of an offered observation
+_CELL_ARRAYS = ("height", "heading", "core", "support", "height2", "heading2", "core2",
+                "support2")
+
+
+def _save_cells(grid: PossibilityGrid, window: tuple[int, int, int, int], cells: np.ndarray
+                ) -> tuple:
+    """What an update inside ``window`` touching ``cells`` (flat indices) may write: the
+    window's cell values, those of ``cells``, every bias, ``live`` and ``unfull``."""
+    r0, r1, c0, c1 = window
+    arrays = [getattr(grid, n) for n in _CELL_ARRAYS]
+    return (window, cells, [a[r0:r1, c0:c1].copy() for a in arrays],
+            [a.reshape(-1)[cells] for a in arrays], grid.bias.copy(), grid.live, grid.unfull)
+
+
+def _restore_cells(grid: PossibilityGrid, saved: tuple) -> None:
+    """Undo an update: ``saved`` (:func:`_save_cells`) written back."""
+    (r0, r1, c0, c1), cells, win, at, bias, grid.live, grid.unfull = saved
+    for name, w, v in zip(_CELL_ARRAYS, win, at, strict=True):
+        a = getattr(grid, name)
+        a[r0:r1, c0:c1] = w
+        a.reshape(-1)[cells] = v
+    grid.bias[...] = bias
+
+
 class Localizer:
     """Global localization on the fuzzy possibility grid of ``line_map`` (frame ``map``),
     from total ignorance.
@@ -234,6 +259,7 @@ class Localizer:
         self._last_good: Estimate | None = None  # the last finite estimate
         self._last_scan_ns: int | None = None  # stamp of the last cycle with a scan
         self._applied = 0  # observations the last update applied
+        self._guarded = 0  # updates so far at the last _guard (did this cycle update?)
         # (ns, m) without an applied observation after which the robot is unseen; run()
         # raises them for logs with sparse scans (corrected CARMEN logs: one per ~3 s, ~1 m)
         self.unseen_limits = (gcfg.unseen_time * 1e9, gcfg.unseen_travel)
@@ -318,11 +344,28 @@ class Localizer:
         in_gap = self.laser is not None and r.scan is None  # a cycle without its scan
         converged = (est.converged and not in_gap and not self._unseen(r)
                      and self._reacquire == 0 and rejected <= gcfg.converged_max_outliers)
+        updated, self._guarded = self.updates != self._guarded, self.updates
+        if (converged and not updated and gcfg.standing_fit > 0.0 and r.scan is not None
+                and self.laser is not None and self._ref is not None
+                and np.array_equal(r.odom, self._ref)):
+            converged = self._standing_fits(r, est.pose)
         if converged != est.converged:
             est = Estimate(est.pose, est.reliability, converged, est.box_x, est.box_y,
                            est.box_theta)
         self._last_good = est
         return est
+
+    def _standing_fits(self, r: Readings, pose: np.ndarray) -> bool:
+        """A scan taken while the odometry has not moved at all since the last update (no
+        update processes it): do segments holding ``standing_fit`` of its readings match a
+        map segment at ``pose`` (:func:`~fuzzyseg_cli.grid.refine.match_segments`)? The
+        odometry may have frozen while the robot turned (Seattle, scan 26 -> 27: 80.6 deg)."""
+        segs = scan_segments(r.scan, self.laser, self.config.laser, r.stamp_ns)
+        if len(segs) == 0:
+            return True
+        k = np.asarray(segs.k, float)
+        matched = match_segments(pose, segs, self.line_map)[0] >= 0
+        return bool(k[matched].sum() >= self.config.grid.standing_fit * k.sum())
 
     def _window(self) -> tuple[int, int, int, int]:
         gcfg = self.config.grid
@@ -340,7 +383,13 @@ class Localizer:
 
     def _apply_observations(self, odom_pose: np.ndarray) -> FuzzySegments:
         """Every local-map segment with new evidence, seen from ``odom_pose``, applied to
-        the grid (the product update), strongest first; returns them (``base_link``)."""
+        the grid (the product update), strongest first; returns them (``base_link``).
+
+        While tracking (a fix reported, observations still fitting), each observation is
+        also gated against the tracked pose (``track_gate``), and when most of an update's
+        observations are rejected the step's odometry is taken as wrong: every heading set
+        is widened by ``recover_heading_deg`` and the rejected ones are offered again
+        (``recover_share``; docs/method.md §5.7)."""
         gcfg = self.config.grid
         obs = self.local_map.observations(odom_pose)
         # short sonar segments are mostly echoes off corners and door edges
@@ -348,16 +397,76 @@ class Localizer:
         obs = clip_to_range(obs, gcfg.observation_range)
         if gcfg.strongest_first:
             obs = obs.select(np.argsort(-obs.k, kind="stable"))
-        n_applied = 0
+        prior = self._track_prior(odom_pose)
+        rejected, off_track = [], []
         for j in range(len(obs)):
-            window = self._window()
-            _, applied = update(self.grid, self.observer.model(obs, j, window, self.grid), gcfg,
-                                window, gate=sum(self._recent) < gcfg.lost_after)
+            result = self._offer(obs, j, prior, gcfg.track_angle_deg)
+            applied = result == _APPLIED
             self.outliers += not applied
-            n_applied += applied
             self._recent.append(not applied)
+            if not applied:
+                rejected.append(j)
+            if result == _OFF_TRACK:
+                off_track.append(j)
+        n_applied = len(obs) - len(rejected)
+        k = np.asarray(obs.k, float)
+        # (almost) none of the evidence fits where the odometry put the robot
+        if (prior is not None and len(rejected) >= gcfg.recover_min
+                and k[rejected].sum() > gcfg.recover_share * k.sum()):
+            # the odometry of this step is suspect (it froze through a turn): widen every
+            # heading set by recover_heading_deg and every position by the step's length (the
+            # step taken with a heading that far off lands up to that far away), and offer
+            # the rejected observations again, gated on the widened tracked pose
+            step = float(np.hypot(*relative(self._ref, odom_pose)[:2]))
+            predict(self.grid, np.zeros(3), dataclasses.replace(
+                gcfg, blur_min=step, heading_blur_min_deg=gcfg.recover_heading_deg),
+                self._window())
+            angle = gcfg.track_angle_deg + gcfg.recover_heading_deg
+            first = len(self._recent) - len(obs)
+            for j in rejected:
+                if self._offer(obs, j, prior, angle, step) == _APPLIED:
+                    n_applied += 1
+                    self.outliers -= 1
+                    if first + j >= 0:
+                        self._recent[first + j] = False
         self._applied = n_applied
         return obs
+
+    def _track_prior(self, odom_pose: np.ndarray) -> np.ndarray | None:
+        """The previous estimate moved by the odometry to ``odom_pose`` when that estimate
+        was converged and the observations still fit (not lost); None otherwise. (After a
+        jump the blob decides until converged again: a prior from a jump was not gated.)"""
+        gcfg = self.config.grid
+        if (not self._tracking or self._ref is None or self._estimate is None
+                or not self._estimate.converged):
+            return None
+        if sum(self._recent) > gcfg.lost_share * max(len(self._recent), 1):
+            return None
+        return compose(self._estimate.pose, relative(self._ref, odom_pose))
+
+    def _offer(self, obs: FuzzySegments, j: int, prior: np.ndarray | None,
+               angle_deg: float, extra_radius: float = 0.0) -> int:
+        """Apply observation ``j`` of ``obs`` (the outlier gate against the whole belief);
+        with a ``prior``, undo it when it lowers the prior's hypothesis (heading within
+        ``angle_deg``, position within ``track_radius + extra_radius`` [m]) below
+        ``track_gate`` of its share of the peak before. ``_APPLIED``, ``_OUTLIER`` (the
+        whole belief rejects it) or ``_OFF_TRACK`` (undone: it contradicts the tracked pose)."""
+        gcfg = self.config.grid
+        window = self._window()
+        model = self.observer.model(obs, j, window, self.grid)
+        gate = sum(self._recent) < gcfg.lost_after
+        saved = None
+        if prior is not None and gate and gcfg.track_gate > 0.0:
+            before = tracked_height(self.grid, gcfg, prior, window, angle_deg, extra_radius)
+            if before > 0.0:
+                saved = _save_cells(self.grid, window, model.cells)
+        _, applied = update(self.grid, model, gcfg, window, gate=gate)
+        if applied and saved is not None and (
+                tracked_height(self.grid, gcfg, prior, window, angle_deg, extra_radius)
+                < gcfg.track_gate * before):
+            _restore_cells(self.grid, saved)
+            return _OFF_TRACK
+        return _APPLIED if applied else _OUTLIER
 
     def run(self, log: Log, sensors: tuple[str, ...],
             progress: Callable[[int, int], None] | None = None) -> LocalizationRun:

@@ -197,6 +197,26 @@ def _tracked(grid: PossibilityGrid, prior: np.ndarray, radius: float, angle: flo
     return x, y, float(math.atan2((w * np.sin(th)).sum(), (w * np.cos(th)).sum())), best
 
 
+def tracked_height(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray,
+                   window: tuple[int, int, int, int], angle_deg: float | None = None,
+                   extra_radius: float = 0.0) -> float:
+    """The height of the prior-consistent hypothesis (:func:`_tracked`, heading within
+    ``angle_deg`` [deg], default ``track_angle_deg``, position within ``track_radius +
+    extra_radius`` [m]) as a share of the highest height in
+    ``window`` (rows r0..r1-1, cols c0..c1-1, holding every cell that matters); 0 when no
+    cell holds it. The loop's tracking gate compares it before and after an observation."""
+    r0, r1, c0, c1 = window
+    if r0 >= r1 or c0 >= c1:
+        return 0.0
+    hmax = float(grid.height[r0:r1, c0:c1].max())
+    if hmax <= 0.0:
+        return 0.0
+    angle = config.track_angle_deg if angle_deg is None else angle_deg
+    tracked = _tracked(grid, prior, config.track_radius + extra_radius, math.radians(angle),
+                       config.track_level * hmax, config.peak_threshold)
+    return 0.0 if tracked is None else tracked[3] / hmax
+
+
 def _follow(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray,
             pose: tuple[float, float, float], converged: bool, hmax: float
             ) -> tuple[float, float, float, bool]:
