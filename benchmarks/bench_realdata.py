@@ -21,7 +21,7 @@ The data is read from ``$FUZZYSEG_DATASETS`` (default ``../shared/datasets`` nex
 project) and never copied. Without it the benchmark says so and exits 0.
 
     python -m benchmarks.bench_realdata [--out docs/real-data.md] [--work DIR]
-        [--only intel|olin|carmen] [--logs intel,seattle,...]
+        [--only intel|olin|carmen] [--logs intel,seattle,...] [--jobs 8]
 """
 
 from __future__ import annotations
@@ -646,6 +646,22 @@ def render_doc(intel: dict | None, olin: dict | None, carmen: list[dict] | None 
     return "\n".join(parts)
 
 
+def _run_parallel(args: argparse.Namespace, data: Path, work: Path, figures: Path,
+                  names: tuple[str, ...]) -> tuple[dict | None, dict | None, list | None]:
+    """``run_intel``, ``run_olin`` and ``run_carmen_all`` of each log in ``args.jobs``
+    processes; the same results as one after the other (each run is its own process's)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+        intel = (pool.submit(run_intel, data, work, figures)
+                 if args.only in (None, "intel") else None)
+        olin = pool.submit(run_olin, data, work, figures) if args.only in (None, "olin") else None
+        logs = ([pool.submit(run_carmen_all, data, (n,)) for n in names]
+                if args.only in (None, "carmen") else None)
+        return (intel.result() if intel else None, olin.result() if olin else None,
+                [row for f in logs for row in f.result()] if logs is not None else None)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the experiments, print the tables, write docs/real-data.md. Exit 0 when skipped."""
     p = argparse.ArgumentParser(prog="bench_realdata", description=__doc__.split("\n")[0])
@@ -654,6 +670,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--only", choices=("intel", "olin", "carmen"), default=None)
     p.add_argument("--logs", default=",".join(CARMEN_LOGS),
                    help="CARMEN logs for the every-start table (comma-separated).")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="Processes: Intel, Olin and each CARMEN log run side by side [1].")
     args = p.parse_args(argv)
     data = datasets_dir()
     if data is None:
@@ -669,13 +687,17 @@ def main(argv: list[str] | None = None) -> int:
     figures.mkdir(parents=True, exist_ok=True)
     import tempfile
 
+    names = tuple(args.logs.split(","))
     with tempfile.TemporaryDirectory(prefix="fuzzyseg-realdata-") as tmp:
         work = Path(args.work) if args.work else Path(tmp)
         work.mkdir(parents=True, exist_ok=True)
-        intel = run_intel(data, work, figures) if args.only in (None, "intel") else None
-        olin = run_olin(data, work, figures) if args.only in (None, "olin") else None
-    carmen = (run_carmen_all(data, tuple(args.logs.split(",")))
-              if args.only in (None, "carmen") else None)
+        if args.jobs > 1:  # the same runs, each in its own process (one core each)
+            intel, olin, carmen = _run_parallel(args, data, work, figures, names)
+        else:
+            intel = run_intel(data, work, figures) if args.only in (None, "intel") else None
+            olin = run_olin(data, work, figures) if args.only in (None, "olin") else None
+            carmen = (run_carmen_all(data, names)
+                      if args.only in (None, "carmen") else None)
     if carmen:
         print(_carmen_facts(carmen) + "\n" + _carmen_table(carmen))
     if intel:
