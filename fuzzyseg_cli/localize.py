@@ -399,8 +399,9 @@ class Localizer:
             obs = obs.select(np.argsort(-obs.k, kind="stable"))
         prior = self._track_prior(odom_pose)
         rejected, off_track = [], []
+        share = None  # the tracked hypothesis' share of the peak, once known
         for j in range(len(obs)):
-            result = self._offer(obs, j, prior, gcfg.track_angle_deg)
+            result, share = self._offer(obs, j, prior, gcfg.track_angle_deg, share=share)
             applied = result == _APPLIED
             self.outliers += not applied
             self._recent.append(not applied)
@@ -423,8 +424,10 @@ class Localizer:
                 self._window())
             angle = gcfg.track_angle_deg + gcfg.recover_heading_deg
             first = len(self._recent) - len(obs)
+            share = None
             for j in rejected:
-                if self._offer(obs, j, prior, angle, step) == _APPLIED:
+                result, share = self._offer(obs, j, prior, angle, step, share)
+                if result == _APPLIED:
                     n_applied += 1
                     self.outliers -= 1
                     if first + j >= 0:
@@ -445,28 +448,35 @@ class Localizer:
         return compose(self._estimate.pose, relative(self._ref, odom_pose))
 
     def _offer(self, obs: FuzzySegments, j: int, prior: np.ndarray | None,
-               angle_deg: float, extra_radius: float = 0.0) -> int:
+               angle_deg: float, extra_radius: float = 0.0, share: float | None = None
+               ) -> tuple[int, float | None]:
         """Apply observation ``j`` of ``obs`` (the outlier gate against the whole belief);
         with a ``prior``, undo it when it lowers the prior's hypothesis (heading within
         ``angle_deg``, position within ``track_radius + extra_radius`` [m]) below
-        ``track_gate`` of its share of the peak before. ``_APPLIED``, ``_OUTLIER`` (the
-        whole belief rejects it) or ``_OFF_TRACK`` (undone: it contradicts the tracked pose)."""
+        ``track_gate`` of its share of the peak before (``share``, when the caller knows it
+        from the previous offer). Returns ``_APPLIED``, ``_OUTLIER`` (the whole belief rejects
+        it) or ``_OFF_TRACK`` (undone: it contradicts the tracked pose), and that share now
+        (None without a gate)."""
         gcfg = self.config.grid
         window = self._window()
         model = self.observer.model(obs, j, window, self.grid)
         gate = sum(self._recent) < gcfg.lost_after
-        saved = None
+        saved, before = None, None
         if prior is not None and gate and gcfg.track_gate > 0.0:
-            before = tracked_height(self.grid, gcfg, prior, window, angle_deg, extra_radius)
+            before = share if share is not None else tracked_height(
+                self.grid, gcfg, prior, window, angle_deg, extra_radius)
             if before > 0.0:
                 saved = _save_cells(self.grid, window, model.cells)
         _, applied = update(self.grid, model, gcfg, window, gate=gate)
-        if applied and saved is not None and (
-                tracked_height(self.grid, gcfg, prior, window, angle_deg, extra_radius)
-                < gcfg.track_gate * before):
+        if not applied:
+            return _OUTLIER, before
+        if saved is None:
+            return _APPLIED, None
+        after = tracked_height(self.grid, gcfg, prior, window, angle_deg, extra_radius)
+        if after < gcfg.track_gate * before:
             _restore_cells(self.grid, saved)
-            return _OFF_TRACK
-        return _APPLIED if applied else _OUTLIER
+            return _OFF_TRACK, before
+        return _APPLIED, after
 
     def run(self, log: Log, sensors: tuple[str, ...],
             progress: Callable[[int, int], None] | None = None) -> LocalizationRun:

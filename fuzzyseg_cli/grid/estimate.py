@@ -212,9 +212,35 @@ def tracked_height(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray,
     if hmax <= 0.0:
         return 0.0
     angle = config.track_angle_deg if angle_deg is None else angle_deg
-    tracked = _tracked(grid, prior, config.track_radius + extra_radius, math.radians(angle),
-                       config.track_level * hmax, config.peak_threshold)
-    return 0.0 if tracked is None else tracked[3] / hmax
+    return _tracked_best(grid, prior, config.track_radius + extra_radius, math.radians(angle),
+                         config.track_level * hmax) / hmax
+
+
+def _tracked_best(grid: PossibilityGrid, prior: np.ndarray, radius: float, angle: float,
+                  level: float) -> float:
+    """The ``height`` of :func:`_tracked` (0 when it finds none), on the square of cells
+    around the prior as a whole (no centre of gravity): the tracking gate asks it for
+    every observation."""
+    rows, cols = grid.shape
+    r = int(math.ceil(radius / grid.cell_size))
+    pr, pc = grid.cell_of(prior[0], prior[1])
+    r0, r1, c0, c1 = max(0, pr - r), min(rows, pr + r + 1), max(0, pc - r), min(cols, pc + r + 1)
+    if r0 >= r1 or c0 >= c1:
+        return 0.0
+    box = (slice(r0, r1), slice(c0, c1))
+    ref = float(prior[2])
+    _, out1 = _toward(grid.heading[box].astype(float),
+                      np.minimum(grid.core[box], math.pi).astype(float), ref)
+    _, out2 = _toward(grid.heading2[box].astype(float),
+                      np.minimum(grid.core2[box], math.pi).astype(float), ref)
+    w = np.maximum(np.where(out1 <= angle, grid.height[box], 0.0).astype(float),
+                   np.where(out2 <= angle, grid.height2[box], 0.0).astype(float))
+    xs, ys = grid.cell_centres()
+    cs = grid.cell_size
+    px = xs[c0:c1][None, :] + cs * grid.offset_x[box]
+    py = ys[r0:r1][:, None] + cs * grid.offset_y[box]
+    near = (np.hypot(px - prior[0], py - prior[1]) <= radius) & (w >= level)
+    return float(w[near].max()) if near.any() else 0.0
 
 
 def _follow(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray,

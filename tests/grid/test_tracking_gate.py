@@ -71,3 +71,27 @@ def test_an_update_is_undone_exactly() -> None:
                  "support2", "bias"):
         assert np.array_equal(getattr(g, name), getattr(before, name)), name
     assert g.live == live and g.unfull == unfull
+
+
+def test_the_gate_reads_the_same_height_as_tracking() -> None:
+    # _tracked_best is _tracked's height on random beliefs (two hypotheses, sub-cell offsets)
+    from fuzzyseg_cli.grid.estimate import _tracked, _tracked_best
+
+    cfg = GridConfig()
+    rng = np.random.default_rng(3)
+    g = PossibilityGrid.ignorance(BOX, cfg)
+    for _ in range(30):
+        shape = g.shape
+        g.height[:] = rng.random(shape).astype(np.float32)
+        g.height2[:] = (rng.random(shape) * (rng.random(shape) < 0.3)).astype(np.float32)
+        for name in ("heading", "heading2"):
+            getattr(g, name)[:] = rng.uniform(-math.pi, math.pi, shape).astype(np.float32)
+        for name in ("core", "core2"):
+            getattr(g, name)[:] = rng.uniform(0.0, 0.6, shape).astype(np.float32)
+        g.offset_x[:] = rng.uniform(-0.5, 0.5, shape).astype(g.offset_x.dtype)
+        g.offset_y[:] = rng.uniform(-0.5, 0.5, shape).astype(g.offset_y.dtype)
+        prior = np.array([rng.uniform(0, 6), rng.uniform(0, 4), rng.uniform(-3, 3)])
+        level = float(rng.uniform(0.05, 0.9))
+        full = _tracked(g, prior, 0.5, math.radians(30), level, cfg.peak_threshold)
+        assert _tracked_best(g, prior, 0.5, math.radians(30), level) == (
+            0.0 if full is None else full[3])
