@@ -1,8 +1,11 @@
 """On-disk caches in the user's cache folder: compiled kernels and precomputed arrays.
 
 Folder: ``$FUZZYSEG_CACHE_DIR``, else ``$XDG_CACHE_HOME/fuzzyseg``, else
-``~/.cache/fuzzyseg``; everything goes into a subfolder named after the fuzzyseg version,
-so a new version starts empty and :func:`prune` removes the other versions' folders.
+``~/.cache/fuzzyseg``; everything goes into a subfolder named after the fuzzyseg version and
+a hash of its source files (:func:`code_id`), so a new version, or changed code, starts empty
+and :func:`prune` removes the other folders. The hash matters for compiled code: numba keys
+a kernel on its own file only, so a kernel that inlines a helper from another file would
+otherwise keep the helper's old code.
 
 * **Arrays** (:func:`cached`): a named set of numpy arrays stored as ``KIND/KEY.npz`` under
   a content-hash key (:func:`content_key` of everything the arrays are computed from).
@@ -22,6 +25,7 @@ into a temporary folder removed at exit.
 from __future__ import annotations
 
 import atexit
+import functools
 import hashlib
 import os
 import shutil
@@ -56,12 +60,36 @@ def base_dir() -> Path:
     return (Path(xdg) if xdg else Path.home() / ".cache") / "fuzzyseg"
 
 
+def source_hash(root: Path) -> str:
+    """A short SHA-256 hex key of every ``*.py`` file under ``root`` (paths and contents)."""
+    h = hashlib.sha256()
+    for p in sorted(root.rglob("*.py")):
+        h.update(p.relative_to(root).as_posix().encode() + b"\0")
+        try:
+            h.update(p.read_bytes())
+        except OSError:
+            pass
+        h.update(b"\0")
+    return h.hexdigest()[:12]
+
+
+@functools.cache
+def _package_hash() -> str:
+    return source_hash(Path(__file__).resolve().parents[1])
+
+
+def code_id() -> str:
+    """The cache subfolder's name: ``VERSION-HASH``, the version and :func:`source_hash` of
+    the installed package (about 2 ms, once per process)."""
+    return f"{__version__}-{_package_hash()}"
+
+
 def cache_dir() -> Path | None:
-    """This version's cache folder, created; ``None`` when caching is off or the folder
-    cannot be written."""
+    """This code's cache folder (:func:`code_id`), created; ``None`` when caching is off or
+    the folder cannot be written."""
     if not enabled():
         return None
-    d = base_dir() / __version__
+    d = base_dir() / code_id()
     try:
         d.mkdir(parents=True, exist_ok=True)
     except OSError:
@@ -170,8 +198,9 @@ def max_bytes() -> int:
 
 
 def prune(limit: int | None = None) -> None:
-    """Remove the other versions' folders and, of this version's arrays, the least
-    recently used until they total at most ``limit`` bytes (default :func:`max_bytes`)."""
+    """Remove the other versions' folders (another :func:`code_id`) and, of this one's
+    arrays, the least recently used until they total at most ``limit`` bytes (default
+    :func:`max_bytes`)."""
     d = cache_dir()
     if d is None:
         return

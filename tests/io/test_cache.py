@@ -41,7 +41,7 @@ def test_second_call_is_a_hit(folder):
     assert len(calls) == 1
     assert second["b"].dtype == np.float32
     assert all(np.array_equal(first[n], second[n]) for n in first)
-    assert list((folder / cache.__version__ / "demo").glob("*.npz"))
+    assert list((folder / cache.code_id() / "demo").glob("*.npz"))
 
 
 def _writer(args):
@@ -59,7 +59,7 @@ def _writer(args):
 def test_several_workers_writing_at_once(folder):
     with ProcessPoolExecutor(4) as pool:
         assert sorted(pool.map(_writer, [(str(folder), i) for i in range(4)])) == [0, 1, 2, 3]
-    d = folder / cache.__version__ / "race"
+    d = folder / cache.code_id() / "race"
     assert [p.name for p in d.iterdir()] == ["same.npz"]  # no temporary file left
 
 
@@ -67,10 +67,10 @@ def test_size_cap_drops_least_recently_used(folder, monkeypatch):
     monkeypatch.setenv("FUZZYSEG_CACHE_MAX_MB", "2.5")
     for i in range(5):
         cache.store("cap", f"k{i}", {"a": np.zeros(125_000)})  # 1 MB each
-        path = folder / cache.__version__ / "cap" / f"k{i}.npz"
+        path = folder / cache.code_id() / "cap" / f"k{i}.npz"
         os.utime(path, (1000 + i, 1000 + i))
     cache.prune()
-    left = sorted(p.stem for p in (folder / cache.__version__ / "cap").glob("*.npz"))
+    left = sorted(p.stem for p in (folder / cache.code_id() / "cap").glob("*.npz"))
     assert left == ["k3", "k4"]
 
 
@@ -79,7 +79,20 @@ def test_new_version_starts_empty(folder, monkeypatch):
     monkeypatch.setattr(cache, "__version__", "99.0")
     assert cache.load("demo", "k") is None
     cache.store("demo", "k2", {"a": np.arange(3)})
-    assert sorted(p.name for p in folder.iterdir()) == ["99.0"]  # the old version is gone
+    assert sorted(p.name for p in folder.iterdir()) == [cache.code_id()]  # the old one is gone
+    assert cache.code_id().startswith("99.0-")
+
+
+def test_changed_source_changes_the_folder(tmp_path):
+    """numba keys a kernel on its own file only: a helper it inlines from another file must
+    still change the cache folder when edited."""
+    (tmp_path / "grid").mkdir()
+    (tmp_path / "grid" / "belief.py").write_text("def wrap(a):\n    return a\n")
+    (tmp_path / "predict.py").write_text("x = 1\n")
+    before = cache.source_hash(tmp_path)
+    assert cache.source_hash(tmp_path) == before
+    (tmp_path / "grid" / "belief.py").write_text("def wrap(a):\n    return -a\n")
+    assert cache.source_hash(tmp_path) != before
 
 
 def test_no_cache_computes_every_time(folder, monkeypatch):
