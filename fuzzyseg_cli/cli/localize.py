@@ -165,13 +165,17 @@ def localize(log_paths: tuple[str, ...], map_path: str | None, sensors: str | No
 
     target = Path(out) if out else LOGS / f"{file_stem(log_path)}.localized.mcap"
     _refuse_same(target, log_path, map_path)
-    log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame,
-                    _wanted(sensors), salvage)
-    use = _sensors(sensors, log)
-    if map_path:
+    line_map = None
+    if map_path:  # before the log: a bad map is refused before the long read
         from ..mapping import load_map
         progress.phase("reading the map")
         line_map = load_map(map_path)
+        progress.phase("reading the log")
+    log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame,
+                    _wanted(sensors), salvage)
+    use = _sensors(sensors, log)
+    if line_map is not None:
+        pass
     elif log.line_map is not None:
         line_map = log.line_map
     else:
@@ -194,7 +198,7 @@ def localize(log_paths: tuple[str, ...], map_path: str | None, sensors: str | No
             "/tf_static": "/tf_static"}
     progress.phase("writing the results")
     write_results(target, run, odom=log.odom, inputs=None if no_inputs else log_path,
-                  input_topics=copy, base_frame=base_frame)
+                  input_topics=copy, base_frame=base_frame, salvage=salvage)
     est = run.estimates
     conv = est.converged.nonzero()[0]
     t_conv = (est.stamps_ns[conv[0]] - log.start_ns) / 1e9 if len(conv) else None

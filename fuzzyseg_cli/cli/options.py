@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -14,6 +16,7 @@ from ..errors import FuzzysegError
 from ..records import sensor_names
 
 LOGS = Path("logs")
+MIN_FREE_BYTES = 1 << 20  # an output folder with less free space is refused before any work
 
 
 def _wanted(sensors: str | None) -> tuple[str, ...]:
@@ -93,6 +96,21 @@ def _refuse_same(target: Path, *inputs: str | None) -> None:
         folder = folder.parent
     if not os.access(folder, os.W_OK | os.X_OK):  # a read-only folder or file system
         raise FuzzysegError(f"{target}: cannot write (the folder {folder} is not writable)")
+    from ..io.atomic import _hold_sigterm, _release_sigterm
+
+    held = _hold_sigterm()  # the probe is never left behind by a SIGTERM
+    try:  # a full disk, or a file system that takes no files (/proc), before any work
+        free = shutil.disk_usage(folder).free
+        fd, probe = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".probe", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        _release_sigterm(held)
+        raise FuzzysegError(f"{target}: cannot write ({exc.strerror or exc})") from None
+    _release_sigterm(held)
+    if free < MIN_FREE_BYTES:
+        raise FuzzysegError(f"{target}: cannot write (No space left on device: "
+                            f"{free} bytes free in {folder})")
     for item in inputs:
         if not item or item == "-":
             continue

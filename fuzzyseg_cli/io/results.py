@@ -178,10 +178,12 @@ def map_to_odom(est: Estimates, odom: PoseTrack) -> tuple[np.ndarray, np.ndarray
     return np.asarray(est.stamps_ns, dtype=np.int64), compose(est.poses, inverse(at))
 
 
-def _input_stream(path: str | Path, topics: dict[str, str]) -> Iterator[tuple]:
+def _input_stream(path: str | Path, topics: dict[str, str], salvage: bool = False
+                  ) -> Iterator[tuple]:
     """The log's messages of ``topics`` (input name -> output name) as raw CDR, in time
-    order; a ``map`` -> ``odom`` transform in ``/tf`` (AMCL or SLAM) is left out."""
-    with open_bag(path) as bag:
+    order; a ``map`` -> ``odom`` transform in ``/tf`` (AMCL or SLAM) is left out;
+    ``salvage``: damaged chunks are skipped, as the run's own read skipped them."""
+    with open_bag(path, salvage=salvage) as bag:
         wanted = {t for t in topics if t in bag.topics}
         defs = {t: bag.definition(t) for t in wanted}
         for topic, log_time, raw in bag.read_raw_ordered(wanted):
@@ -200,10 +202,10 @@ def _input_stream(path: str | Path, topics: dict[str, str]) -> Iterator[tuple]:
             yield log_time, topics[topic], bag.topics[topic], defs[topic], raw
 
 
-def _tf_has_odom(path: str | Path, base_frame: str) -> bool:
+def _tf_has_odom(path: str | Path, base_frame: str, salvage: bool = False) -> bool:
     """Whether the log's ``/tf`` carries ``odom`` -> ``base_frame`` (looks at its first
     messages only)."""
-    with open_bag(path) as bag:
+    with open_bag(path, salvage=salvage) as bag:
         if bag.topics.get("/tf") != TF_MESSAGE:
             return False
         for n, (_, _, msg) in enumerate(bag.read({"/tf"})):
@@ -218,7 +220,7 @@ def _tf_has_odom(path: str | Path, base_frame: str) -> bool:
 def write_results(path: str | Path, run: LocalizationRun, odom: PoseTrack | None = None,
                   inputs: str | Path | None = None,
                   input_topics: dict[str, str] | None = None,
-                  base_frame: str = "base_link") -> None:
+                  base_frame: str = "base_link", salvage: bool = False) -> None:
     """Write a localization run as MCAP (docs/formats.md "Localization results"), atomically.
 
     ``/estimate`` and ``/localization`` one per cycle (frame ``map``), the box on
@@ -228,7 +230,8 @@ def write_results(path: str | Path, run: LocalizationRun, odom: PoseTrack | None
     (the log's odometry, ``odom`` -> ``base_link``): ``/tf`` ``map`` -> ``odom`` per cycle.
     With ``inputs`` (the log's path): its ``input_topics`` (log topic -> results topic,
     default :data:`INPUT_TOPICS` under their own names) copied as raw bytes; when that copy
-    has no ``odom`` -> ``base_frame`` on ``/tf``, it is added from ``odom``.
+    has no ``odom`` -> ``base_frame`` on ``/tf``, it is added from ``odom``; ``salvage``:
+    the copy skips the input's damaged chunks (``--salvage``).
     """
     est = run.estimates
     if inputs is not None and input_topics is None:
@@ -244,7 +247,7 @@ def write_results(path: str | Path, run: LocalizationRun, odom: PoseTrack | None
             out.add_series("/tf", TF_MESSAGE, stamps,
                            lambda i, j, s=stamps, p=poses: pack_tf(s[i:j], p[i:j], "map", "odom"))
             copied = inputs is not None and "/tf" in input_topics
-            if not (copied and _tf_has_odom(inputs, frame_name(base_frame))):
+            if not (copied and _tf_has_odom(inputs, frame_name(base_frame), salvage)):
                 add_tf(out, odom, "odom", frame_name(base_frame))
         def cycles() -> Iterator[tuple[int, int, bytes]]:
             for i in range(len(est)):
@@ -291,7 +294,7 @@ def write_results(path: str | Path, run: LocalizationRun, odom: PoseTrack | None
 
     attachments = {} if run.line_map is None else {MAP_ATTACHMENT: run.line_map.to_json().encode()}
     start = int(est.stamps_ns[0]) if len(est) else 0
-    stream = () if inputs is None else _input_stream(inputs, input_topics)
+    stream = () if inputs is None else _input_stream(inputs, input_topics, salvage)
     write_mcap(path, fill, attachments, {RUN_METADATA: run.run_info.to_metadata()}, start,
                stream)
 

@@ -147,3 +147,20 @@ def test_a_damaged_message_definition_is_one_error(log_file, tmp_path):
     bad.write_bytes(data[:i + 11] + b"X" + data[i + 12:])
     with pytest.raises(FuzzysegError):
         read_log(bad, salvage=True)
+
+
+def test_localize_salvage_copies_the_intact_inputs(log_file, tmp_path):
+    """--salvage holds for the whole command: the copy of the log's inputs into the results
+    skips the damaged chunk too, instead of failing on it after the run."""
+    from fuzzyseg_cli.io.container import open_bag
+
+    ci = _chunks(log_file)[-1]
+    bad = _flip(log_file, tmp_path / "bad.mcap", ci.chunk_start_offset + ci.chunk_length // 2)
+    out = tmp_path / "bad.localized.mcap"
+    proc = subprocess.run([sys.executable, "-m", "fuzzyseg_cli.cli", "localize", str(bad),
+                           "--salvage", "--out", str(out), "--quiet"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "skipped 1 damaged chunk" in proc.stderr and "error" not in proc.stderr
+    with open_bag(out) as res:
+        assert 0 < res.counts["/scan"] < len(read_log(log_file).scans)
