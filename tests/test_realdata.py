@@ -146,11 +146,16 @@ def test_unsupported_log_is_one_line_error(tmp_path: Path, capsys: pytest.Captur
                                            ) -> None:
     bad = tmp_path / "run.bag"
     bad.write_bytes(b"#ROSBAG V2.0\n")
-    code = main(["localize", str(bad), "--map", str(tmp_path / "none.json")])
+    world = Path(__file__).resolve().parents[1] / "fuzzyseg_cli" / "worlds" / "office.json"
+    code = main(["localize", str(bad), "--map", str(world)])  # a good map: the log is refused
     err = capsys.readouterr().err
     assert code == 1
     assert err.startswith("fuzzyseg: error:") and err.count("\n") == 1
     assert "run.bag" in err
+    # a missing map is refused first, before the (slow) read of the log
+    code = main(["localize", str(bad), "--map", str(tmp_path / "none.json")])
+    err = capsys.readouterr().err
+    assert code == 1 and err.count("\n") == 1 and "none.json" in err
 
 
 @needs_intel
