@@ -168,9 +168,7 @@ def localize(log_paths: tuple[str, ...], map_path: str | None, sensors: str | No
     line_map = None
     if map_path:  # before the log: a bad map is refused before the long read
         from ..mapping import load_map
-        progress.phase("reading the map")
         line_map = load_map(map_path)
-        progress.phase("reading the log")
     log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame,
                     _wanted(sensors), salvage)
     use = _sensors(sensors, log)
