@@ -172,12 +172,10 @@ def localize(log_paths: tuple[str, ...], map_path: str | None, sensors: str | No
     log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame,
                     _wanted(sensors), salvage)
     use = _sensors(sensors, log)
-    if line_map is not None:
-        pass
-    elif log.line_map is not None:
+    if line_map is None:
+        if log.line_map is None:
+            raise FuzzysegError(f"{log_path}: the log carries no map.json; give --map MAP")
         line_map = log.line_map
-    else:
-        raise FuzzysegError(f"{log_path}: the log carries no map.json; give --map MAP")
     check_grid(line_map, cfg.grid)  # before the (slow) import of the loop and any allocation
     progress.phase("building the band index")  # until the first cycle has run
     from ..localize import localize as run_localization
