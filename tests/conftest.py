@@ -8,8 +8,8 @@ settings.register_profile("fuzzyseg", deadline=None)
 settings.load_profile("fuzzyseg")
 
 
-# Caches (fuzzyseg_cli/io/cache.py): compiled code in the user's folder (warm after `make
-# install`), set before any test module imports numba; cached arrays in a folder of the
+# Caches (fuzzyseg_cli/io/cache.py): compiled code in the user's folder (with the kernels
+# `make install` built), set before any test module imports numba; cached arrays in a folder of the
 # session's own, so that tests neither read nor fill the user's.
 def _cache_env() -> None:
     import atexit
@@ -23,6 +23,10 @@ def _cache_env() -> None:
         folder = cache.numba_dir()
         if folder is not None:
             os.environ["NUMBA_CACHE_DIR"] = str(folder)
+    if os.environ.get("NUMBA_CACHE_DIR"):  # the installed kernels, as a run gets them
+        from pathlib import Path
+
+        cache.seed_compiled_code(Path(os.environ["NUMBA_CACHE_DIR"]))
     arrays = tempfile.mkdtemp(prefix="fuzzyseg-test-cache-")
     atexit.register(shutil.rmtree, arrays, ignore_errors=True)
     os.environ["FUZZYSEG_CACHE_DIR"] = arrays

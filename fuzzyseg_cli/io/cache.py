@@ -16,10 +16,24 @@ otherwise keep the helper's old code.
 * **Compiled code**: numba's cache (``cache=True`` kernels) goes to the ``numba``
   subfolder: :func:`configure` sets ``NUMBA_CACHE_DIR`` (before numba is imported) unless
   the user set it.
+* **Installed kernels**: ``make install`` (``python -m fuzzyseg_cli.warmup``) compiles every
+  kernel once into the package's own folder ``_kernels/CODE_ID/`` (:func:`installed_dir`),
+  a numba cache folder built in a temporary folder and renamed when complete. A run whose
+  numba folder lacks them gets them first (:func:`seed_compiled_code`): numba's index
+  (``NAME-LINE.pyXY.nbi``) and data (``NAME-LINE.pyXY.N.nbc``) files are copied in, each
+  to a temporary name and hard-linked to its own (so a file that is there already, the
+  user's own, is never replaced), the data before the index; a function whose index or
+  data is there already is left to numba. numba still checks every entry (its own version,
+  a hash of the kernel's source file, its bytecode, the CPU), and the folder is keyed by
+  :func:`code_id`, so edited code never runs an installed kernel of older code; it
+  compiles, into the user's folder, as without them. ``FUZZYSEG_NO_INSTALLED_KERNELS=1``
+  leaves them unused (a fully cold run).
 
 No cache (``--no-cache``, ``FUZZYSEG_NO_CACHE=1``, or a folder that cannot be written, such
-as a read-only home) is not an error: arrays are computed every time and numba compiles
-into a temporary folder removed at exit.
+as a read-only home) is not an error: arrays are computed every time and numba uses a
+temporary folder removed at exit, holding a copy of the installed kernels (they are part
+of the installation, like a compiled extension, and are only read), so only kernels that
+are not installed compile.
 """
 
 from __future__ import annotations
@@ -39,6 +53,9 @@ from .. import __version__
 
 DEFAULT_MAX_MB = 512.0  # MB of cached arrays kept (compiled code is not counted, ~20 MB)
 NUMBA_SUBDIR = "numba"
+INSTALLED_SUBDIR = "_kernels"  # the package's folder of installed kernels
+SEEDED_PREFIX = ".seeded-"  # + code_id: a numba folder that got the installed kernels
+_STALE_TMP_S = 3600.0  # s: temporary files and folders older than this are leftovers
 
 _enabled: bool | None = None  # None: decided from the environment
 
@@ -208,6 +225,7 @@ def prune(limit: int | None = None) -> None:
     for other in d.parent.iterdir():
         if other != d and other.is_dir() and not other.name.startswith("."):
             shutil.rmtree(other, ignore_errors=True)
+    _remove_stale_tmp(d.glob(f"{NUMBA_SUBDIR}/*/.*.tmp"))
     entries = []
     for p in d.glob("*/*.npz"):
         if p.parent.name == NUMBA_SUBDIR:
@@ -228,6 +246,22 @@ def prune(limit: int | None = None) -> None:
             pass
 
 
+def _remove_stale_tmp(paths) -> None:
+    """Remove temporary files or folders older than an hour (left by a killed process)."""
+    import time
+
+    now = time.time()
+    for p in paths:
+        try:
+            if now - p.lstat().st_mtime > _STALE_TMP_S:
+                if p.is_dir():
+                    shutil.rmtree(p, ignore_errors=True)
+                else:
+                    p.unlink()
+        except OSError:
+            pass
+
+
 def numba_dir() -> Path | None:
     """Where numba's cache goes when :func:`configure` sets it (``None``: caching off)."""
     d = cache_dir()
@@ -238,18 +272,100 @@ def configure(use_cache: bool = True) -> Path | None:
     """Decide the caches for this process; call before numba is imported.
 
     Sets ``NUMBA_CACHE_DIR`` to :func:`numba_dir` unless the user set it; without a cache,
-    to a temporary folder removed at exit. Returns numba's cache folder.
+    to a temporary folder removed at exit. Either way the installed kernels are copied in
+    first when they are missing (:func:`seed_compiled_code`). Returns numba's cache folder.
     """
     global _enabled
     _enabled = bool(use_cache) and enabled()
     if os.environ.get("NUMBA_CACHE_DIR") and _enabled:
-        return Path(os.environ["NUMBA_CACHE_DIR"])
-    d = numba_dir()
-    if d is None:
-        d = Path(tempfile.mkdtemp(prefix="fuzzyseg-numba-"))
-        atexit.register(shutil.rmtree, d, ignore_errors=True)
-    os.environ["NUMBA_CACHE_DIR"] = str(d)
+        d = Path(os.environ["NUMBA_CACHE_DIR"])
+    else:
+        d = numba_dir()
+        if d is None:
+            d = Path(tempfile.mkdtemp(prefix="fuzzyseg-numba-"))
+            atexit.register(shutil.rmtree, d, ignore_errors=True)
+        os.environ["NUMBA_CACHE_DIR"] = str(d)
+    seed_compiled_code(d)
     return d
+
+
+def installed_root() -> Path:
+    """The package's folder of installed kernels, one subfolder per :func:`code_id` (it
+    may not exist; not in git)."""
+    return Path(__file__).resolve().parents[1] / INSTALLED_SUBDIR
+
+
+def installed_enabled() -> bool:
+    """Whether installed kernels are used: off with ``FUZZYSEG_NO_INSTALLED_KERNELS`` set
+    to anything but ``""``/``0``."""
+    return os.environ.get("FUZZYSEG_NO_INSTALLED_KERNELS", "") in ("", "0")
+
+
+def installed_dir() -> Path | None:
+    """This code's installed kernels (a numba cache folder, complete once it exists), or
+    ``None``: not built for this code, or not used (:func:`installed_enabled`)."""
+    if not installed_enabled():
+        return None
+    d = installed_root() / code_id()
+    return d if d.is_dir() else None
+
+
+def _link_copy(src: Path, dst: Path) -> bool:
+    """Copy ``src`` to ``dst`` unless ``dst`` exists: written to a temporary name in
+    ``dst``'s folder and hard-linked to ``dst`` (which fails, leaving ``dst`` alone, when
+    another process made it first). True when this call made ``dst``."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{dst.name[:40]}.", suffix=".tmp", dir=dst.parent)
+    try:
+        with os.fdopen(fd, "wb") as f, open(src, "rb") as g:
+            shutil.copyfileobj(g, f)
+        try:
+            os.link(tmp, dst)
+        except FileExistsError:
+            return False
+        except OSError:  # a file system without hard links: rename, unless made meanwhile
+            if dst.exists():
+                return False
+            os.replace(tmp, dst)
+        return True
+    finally:
+        if os.path.lexists(tmp):
+            os.unlink(tmp)
+
+
+def seed_compiled_code(folder: Path, source: Path | None = None) -> int:
+    """Copy the installed kernels (``source``, default :func:`installed_dir`) into the
+    numba cache folder ``folder``; the number of files copied.
+
+    Per function, the data files and then the index (:func:`_link_copy`: an existing file
+    is never replaced); a function whose index or any data file is in ``folder`` already is
+    skipped, as its entries are the user's own (numba validates and rewrites them). A
+    marker ``.seeded-CODE_ID`` then makes later runs skip this (one ``stat``). Safe with
+    several processes at once; any OS error (a read-only folder) just stops the copy.
+    """
+    src = installed_dir() if source is None else source
+    if src is None or not src.is_dir():
+        return 0
+    marker = folder / f"{SEEDED_PREFIX}{code_id()}"
+    if marker.exists():
+        return 0
+    copied = 0
+    try:
+        for index in sorted(src.glob("*/*.nbi")):
+            sub = folder / index.parent.name
+            stem = index.name[:-len(".nbi")]
+            data = sorted(p for p in index.parent.iterdir()
+                          if p.name.startswith(stem + ".") and p.name.endswith(".nbc"))
+            if (sub / index.name).exists() or any((sub / p.name).exists() for p in data):
+                continue
+            sub.mkdir(parents=True, exist_ok=True)
+            made = [_link_copy(p, sub / p.name) for p in data]
+            copied += sum(made)
+            if all(made) and _link_copy(index, sub / index.name):
+                copied += 1
+        marker.touch()
+    except OSError:
+        pass
+    return copied
 
 
 def preload_blas_table() -> bool:

@@ -161,3 +161,150 @@ def test_blas_table_preloaded_without_scipy_linalg():
         "assert np.allclose(scipy.linalg.solve(2 * np.eye(2), np.ones(2)), 0.5)\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+# --- installed kernels (make install) copied into a run's numba folder -----------------
+
+def _fake_installed(root, files):
+    """An installed-kernels folder for this code under ``root``: ``files`` maps a path
+    relative to it (``SUB/NAME``) to its bytes."""
+    d = root / cache.code_id()
+    for rel, data in files.items():
+        (d / rel).parent.mkdir(parents=True, exist_ok=True)
+        (d / rel).write_bytes(data)
+    return d
+
+
+KERNELS = {"grid_ab/predict.f-10.py311.nbi": b"index f", "grid_ab/predict.f-10.py311.1.nbc": b"f1",
+           "grid_ab/predict.f-10.py311.2.nbc": b"f2", "grid_ab/update.g-5.py311.nbi": b"index g",
+           "grid_ab/update.g-5.py311.1.nbc": b"g1", "io_cd/rosmap.h-7.py311.nbi": b"index h",
+           "io_cd/rosmap.h-7.py311.1.nbc": b"h1"}
+
+
+@pytest.fixture
+def installed(tmp_path, monkeypatch):
+    root = tmp_path / "pkg" / "_kernels"
+    monkeypatch.setattr(cache, "installed_root", lambda: root)
+    monkeypatch.delenv("FUZZYSEG_NO_INSTALLED_KERNELS", raising=False)
+    return _fake_installed(root, KERNELS)
+
+
+def _tree(d):
+    return {p.relative_to(d).as_posix(): p.read_bytes() for p in d.rglob("*")
+            if p.is_file() and not p.name.startswith(".")}
+
+
+def test_seed_copies_the_installed_kernels_once(installed, tmp_path):
+    dest = tmp_path / "user" / "numba"
+    assert cache.installed_dir() == installed
+    assert cache.seed_compiled_code(dest) == len(KERNELS)
+    assert _tree(dest) == KERNELS
+    assert (dest / f".seeded-{cache.code_id()}").exists()
+    assert not list(dest.rglob("*.tmp"))
+    (dest / "grid_ab" / "update.g-5.py311.nbi").unlink()  # the marker: no second look
+    assert cache.seed_compiled_code(dest) == 0
+    assert not (dest / "grid_ab" / "update.g-5.py311.nbi").exists()
+    assert cache.compiled_code_cached(dest)
+
+
+def test_seed_never_replaces_the_users_own_entries(installed, tmp_path):
+    dest = tmp_path / "numba"
+    (dest / "grid_ab").mkdir(parents=True)
+    (dest / "grid_ab" / "predict.f-10.py311.nbi").write_bytes(b"the user's index")
+    (dest / "io_cd").mkdir()
+    (dest / "io_cd" / "rosmap.h-7.py311.1.nbc").write_bytes(b"a data file, index not yet")
+    assert cache.seed_compiled_code(dest) == 2  # g's index and data only
+    got = _tree(dest)
+    assert got["grid_ab/predict.f-10.py311.nbi"] == b"the user's index"
+    assert "grid_ab/predict.f-10.py311.1.nbc" not in got
+    assert got["grid_ab/update.g-5.py311.nbi"] == b"index g"
+    assert got["grid_ab/update.g-5.py311.1.nbc"] == b"g1"
+    assert got["io_cd/rosmap.h-7.py311.1.nbc"] == b"a data file, index not yet"
+    assert "io_cd/rosmap.h-7.py311.nbi" not in got  # an index would point at foreign data
+
+
+def test_installed_kernels_of_other_code_or_switched_off_are_not_used(installed, tmp_path,
+                                                                      monkeypatch):
+    monkeypatch.setattr(cache, "__version__", "99.0")  # a new version: another code_id
+    assert cache.installed_dir() is None
+    assert cache.seed_compiled_code(tmp_path / "a") == 0
+    monkeypatch.undo()
+    monkeypatch.setattr(cache, "installed_root", lambda: installed.parent)
+    monkeypatch.setenv("FUZZYSEG_NO_INSTALLED_KERNELS", "1")
+    assert cache.installed_dir() is None
+    assert cache.seed_compiled_code(tmp_path / "b") == 0
+    assert not (tmp_path / "b").exists()
+
+
+def test_seed_into_a_folder_that_cannot_be_written_is_no_error(installed, tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    assert cache.seed_compiled_code(blocker / "numba") == 0
+
+
+def _seed(dest):
+    return cache.seed_compiled_code(dest, source=cache.installed_root() / cache.code_id())
+
+
+def test_seed_by_several_workers_at_once(installed, tmp_path, monkeypatch):
+    dest = tmp_path / "numba"
+    big = {k: bytes([i]) * 3_000_000 for i, k in enumerate(KERNELS)}  # slow enough to overlap
+    _fake_installed(installed.parent, big)
+    monkeypatch.setenv("FUZZYSEG_NO_INSTALLED_KERNELS", "0")
+    with ProcessPoolExecutor(4) as pool:
+        counts = list(pool.map(_seed, [dest] * 4))
+    assert sum(counts) == len(big)  # every file made by exactly one worker
+    assert _tree(dest) == big
+    assert not list(dest.rglob("*.tmp"))
+
+
+def test_configure_seeds_the_user_folder_and_the_no_cache_folder(installed, folder,
+                                                                 monkeypatch):
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    d = cache.configure()
+    assert d == folder / cache.code_id() / "numba"
+    assert _tree(d) == KERNELS
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    d = cache.configure(use_cache=False)  # --no-cache: the installed kernels, read only
+    assert not str(d).startswith(str(folder))
+    assert _tree(d) == KERNELS
+    assert _tree(installed) == KERNELS
+
+
+def test_installed_kernels_are_loaded_by_numba_not_compiled(tmp_path):
+    """Real numba: a cache=True kernel compiled into one folder (as make install does) and
+    copied by seed_compiled_code into an empty one is loaded from there, not compiled; an
+    edited source file compiles again (numba's own check, which this relies on)."""
+    import subprocess
+    import sys
+
+    mod = tmp_path / "kern.py"
+    mod.write_text("import numba\n\n@numba.njit(cache=True)\ndef twice(x):\n    return 2 * x\n")
+    code = (
+        "import sys; sys.path.insert(0, sys.argv[1])\n"
+        "from pathlib import Path\n"
+        "from fuzzyseg_cli.io import cache\n"
+        "if len(sys.argv) > 2:\n"
+        "    cache.seed_compiled_code(Path(sys.argv[2]), source=Path(sys.argv[3]))\n"
+        "import kern\n"
+        "assert kern.twice(21) == 42\n"
+        "s = kern.twice.stats\n"
+        "print(s.cache_hits.get(kern.twice.signatures[0], 0), s.cache_misses.get("
+        "kern.twice.signatures[0], 0))\n"
+    )
+
+    def run(numba_dir, *seed):
+        env = {**os.environ, "NUMBA_CACHE_DIR": str(numba_dir)}
+        out = subprocess.run([sys.executable, "-B", "-c", code, str(tmp_path), *seed], env=env,
+                             capture_output=True, text=True, check=True).stdout.split()
+        return int(out[0]), int(out[1])
+
+    built = tmp_path / "installed"
+    assert run(built) == (0, 1)  # compiled
+    assert run(tmp_path / "empty") == (0, 1)  # an empty folder compiles
+    user = tmp_path / "user"
+    assert run(user, user, built) == (1, 0)  # seeded: loaded
+    mod.write_text(mod.read_text().replace("2 * x", "3 * x + 0"))
+    other = tmp_path / "user2"
+    code = code.replace("== 42", "== 63")
+    assert run(other, other, built) == (0, 1)  # edited source: the copy is not used
