@@ -5,21 +5,24 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export MPLBACKEND ?= Agg
 
-.PHONY: install demo test test-fast fuzz bench paper lint clean
+.PHONY: install kernels demo test test-fast fuzz bench paper lint clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[dev]'
-	@# compile the numeric kernels into the user cache folder once (~15 s of CPU), so that
-	@# the first real run does not (docs/formats.md "Caches")
-	$(BIN)/python -m fuzzyseg_cli.warmup
 	touch $(STAMP)
 
-install: $(STAMP)
+# compile the numeric kernels once, into the package (fuzzyseg_cli/_kernels/CODE_ID/, not in
+# git), so that no run compiles them (docs/formats.md "Caches"): a few minutes of CPU after
+# a change to the code, about a second when they are built already
+kernels: $(STAMP)
+	$(BIN)/python -m fuzzyseg_cli.warmup
+
+install: kernels
 
 DEMO := logs/demo
-demo: $(STAMP)
+demo: kernels
 	$(BIN)/fuzzyseg simulate --world office --duration 180 --seed 0 --out $(DEMO)/office-seed0.mcap
 	$(BIN)/fuzzyseg info $(DEMO)/office-seed0.mcap
 	$(BIN)/fuzzyseg map $(DEMO)/office-seed0.mcap --out $(DEMO)/office-seed0.map.json --plot $(DEMO)/office-seed0.map.png
@@ -27,11 +30,11 @@ demo: $(STAMP)
 	$(BIN)/fuzzyseg report $(DEMO)/office-seed0.localized.mcap --out $(DEMO)/report
 	@echo "demo done: open $(DEMO)/report/report.md"
 
-test: $(STAMP)
+test: kernels
 	$(BIN)/python -m pytest -q -p no:cacheprovider
 
 # the unit and property tests only: no end-to-end CLI runs, no real-robot data (~1 min)
-test-fast: $(STAMP)
+test-fast: kernels
 	$(BIN)/python -m pytest -q -p no:cacheprovider -m "not slow and not realdata"
 
 # the readers fuzzed with 20 000 mutated inputs each (MCAP, CARMEN, line map, map YAML,
@@ -42,14 +45,14 @@ fuzz: $(STAMP)
 		nice -n 19 $(BIN)/python -m pytest -q -p no:cacheprovider \
 		tests/test_fuzz.py -s --hypothesis-show-statistics
 
-bench: $(STAMP)
+bench: kernels
 	$(BIN)/python -m benchmarks.run
 
-paper: $(STAMP)
+paper: kernels
 	$(BIN)/python -m benchmarks.paper
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build *.egg-info fuzzyseg_cli/_kernels

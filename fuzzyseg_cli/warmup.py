@@ -1,20 +1,26 @@
-"""Fill the cache once, so that a user's first real run does not compile (``make install``).
+"""Compile every numeric kernel once, at install time (``make install``).
 
-Runs the commands a user types on a short simulated log in a temporary folder: simulate,
-segments, map and localize (laser + sonar and laser only), through :func:`cli.main`, so
-that the same cache folder is used as in later runs (docs/formats.md "Caches").
+    python -m fuzzyseg_cli.warmup [--user] [--force] [--quiet]
 
-    python -m fuzzyseg_cli.warmup [--quiet]
+By default the kernels are built into the package's own folder of installed kernels,
+``_kernels/CODE_ID/`` (io/cache.installed_dir; docs/formats.md "Caches"): numba's cache
+folder is pointed at a temporary folder beside it, the commands a user types run on short
+logs made here (:func:`steps`), and the folder is renamed into place once all of them
+succeeded, so a half-built folder is never used. A run whose user cache lacks these
+kernels copies them in first (io/cache.seed_compiled_code), so no run compiles them,
+whatever happens to the user cache. Nothing is done when this code's folder exists already
+(``--force`` rebuilds it); the folders of other code are removed. ``--user`` (or a package
+folder that cannot be written) fills the user cache folder instead, as a first run would.
 """
 
 from __future__ import annotations
 
+import os
+import shutil
 import sys
 import tempfile
 import time
 from pathlib import Path
-
-from .cli import main as cli_main
 
 WARMUP_SECONDS = 30  # s of simulated log: long enough to converge and track
 
@@ -38,34 +44,116 @@ def warm_band_index() -> None:
     build_band_index(PossibilityGrid.ignorance(line_map, cfg), line_map, cfg, "laser", 2.0)
 
 
+def steps(tmp: Path) -> list[list[str]]:
+    """The CLI commands the warm-up runs, in a work folder ``tmp``: between them they call
+    every kernel with every argument type a user's runs call it with."""
+    log = str(tmp / "warm.mcap")
+    return [
+        ["simulate", "--world", "office", "--duration", str(WARMUP_SECONDS), "--out", log],
+        ["segments", log, "--out", str(tmp / "warm.segments.mcap")],
+        ["map", log, "--out", str(tmp / "warm.map.json")],
+        ["localize", log, "--out", str(tmp / "warm.localized.mcap")],
+        ["localize", log, "--sensors", "laser", "--out", str(tmp / "warm.laser.localized.mcap")],
+        # the one-hypothesis belief has kernels of its own (grid/predict.py, update.py)
+        ["localize", log, "--sensors", "laser", "--set", "grid.belief=paper", "--out",
+         str(tmp / "warm.paper.localized.mcap")],
+    ]
+
+
+def run_steps(quiet: bool = True) -> int:
+    """Run :func:`steps` and :func:`warm_band_index` in this process (numba's cache folder
+    as configured); the first non-zero exit status, or 0."""
+    from .cli import main as cli_main
+
+    with tempfile.TemporaryDirectory(prefix="fuzzyseg-warmup-") as tmp:
+        for args in steps(Path(tmp)):
+            t0 = time.process_time()
+            rc = cli_main([*args, "--quiet"])
+            if not quiet:
+                print(f"  {args[0]}: {time.process_time() - t0:.1f} s CPU", file=sys.stderr,
+                      flush=True)
+            if rc != 0:
+                return rc
+    warm_band_index()
+    return 0
+
+
+def _writable(folder: Path) -> bool:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=folder).close()
+    except OSError:
+        return False
+    return True
+
+
+def build_installed(force: bool = False, quiet: bool = False) -> int:
+    """Build this code's installed kernels (io/cache.installed_dir) unless they exist; an
+    exit status. Call before numba is imported."""
+    from .io import cache
+
+    root = cache.installed_root()
+    target = root / cache.code_id()
+    if target.is_dir() and not force:
+        return 0
+    root.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=".build-", dir=root))
+    arrays = tempfile.mkdtemp(prefix="fuzzyseg-warmup-cache-")
+    saved = {k: os.environ.get(k) for k in ("NUMBA_CACHE_DIR", "FUZZYSEG_CACHE_DIR",
+                                            "FUZZYSEG_NO_CACHE", "FUZZYSEG_NO_INSTALLED_KERNELS")}
+    # everything compiles into the staging folder; the warm-up's own arrays (band index)
+    # go to a folder of its own, not the user's
+    os.environ.update({"NUMBA_CACHE_DIR": str(staging), "FUZZYSEG_CACHE_DIR": arrays,
+                       "FUZZYSEG_NO_CACHE": "0", "FUZZYSEG_NO_INSTALLED_KERNELS": "1"})
+    try:
+        rc = run_steps(quiet)
+        if rc != 0:
+            return rc
+        if force and target.is_dir():
+            shutil.rmtree(target, ignore_errors=True)
+        try:
+            os.rename(staging, target)
+        except OSError:  # another build finished first: keep that one
+            pass
+        for other in root.iterdir():
+            if other.name != target.name and not other.name.startswith("."):
+                shutil.rmtree(other, ignore_errors=True)
+        cache._remove_stale_tmp(root.glob(".build-*"))
+        return 0
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+        shutil.rmtree(arrays, ignore_errors=True)
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     quiet = "--quiet" in argv or "-q" in argv
     t0 = time.process_time()
+    from .io import cache
+
+    user = "--user" in argv or not _writable(cache.installed_root())
+    target = cache.installed_root() / cache.code_id()
+    if not user and target.is_dir() and "--force" not in argv:
+        if not quiet:
+            print(f"fuzzyseg: the kernels are compiled already ({target})", file=sys.stderr)
+        return 0
     if not quiet:
-        print("fuzzyseg: compiling the numeric kernels into the cache folder (once) ...",
+        where = "the user cache folder" if user else str(cache.installed_root())
+        print(f"fuzzyseg: compiling the numeric kernels into {where} (once) ...",
               file=sys.stderr, flush=True)
-    with tempfile.TemporaryDirectory(prefix="fuzzyseg-warmup-") as tmp:
-        log = str(Path(tmp) / "warm.mcap")
-        steps = [["simulate", "--world", "office", "--duration", str(WARMUP_SECONDS), "--out",
-                  log],
-                 ["segments", log, "--out", str(Path(tmp) / "warm.segments.mcap")],
-                 ["map", log, "--out", str(Path(tmp) / "warm.map.json")],
-                 ["localize", log, "--out", str(Path(tmp) / "warm.localized.mcap")],
-                 ["localize", log, "--sensors", "laser", "--out",
-                  str(Path(tmp) / "warm.laser.localized.mcap")],
-                 # the one-hypothesis belief has kernels of its own (grid/predict.py, update.py)
-                 ["localize", log, "--sensors", "laser", "--set", "grid.belief=paper", "--out",
-                  str(Path(tmp) / "warm.paper.localized.mcap")]]
-        for args in steps:
-            rc = cli_main([*args, "--quiet"])
-            if rc != 0:
-                return rc
-    warm_band_index()
-    if not quiet:
-        print(f"fuzzyseg: kernels compiled and cached ({time.process_time() - t0:.0f} s CPU)",
+    if user:
+        rc = run_steps(quiet)
+    else:
+        rc = build_installed(force="--force" in argv, quiet=quiet)
+    if rc == 0 and not quiet:
+        print(f"fuzzyseg: kernels ready ({time.process_time() - t0:.0f} s CPU)",
               file=sys.stderr)
-    return 0
+    return rc
 
 
 if __name__ == "__main__":

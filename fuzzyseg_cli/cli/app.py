@@ -10,8 +10,8 @@ from .. import __version__
 @click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
 @click.version_option(__version__, prog_name="fuzzyseg")
 @click.option("--no-cache", is_flag=True,
-              help="Use no cache folder: compile the kernels and rebuild precomputed arrays "
-                   "in this run only (also FUZZYSEG_NO_CACHE=1).")
+              help="Use no cache folder: rebuild precomputed arrays, and compile the kernels "
+                   "that are not installed, in this run only (also FUZZYSEG_NO_CACHE=1).")
 def cli(no_cache: bool) -> None:
     """Mobile robot localization with fuzzy segments (Herrero-Pérez et al., 2013).
 
@@ -24,7 +24,8 @@ def cli(no_cache: bool) -> None:
     \b
     Compiled kernels and precomputed arrays are cached in $XDG_CACHE_HOME/fuzzyseg
     (default ~/.cache/fuzzyseg; $FUZZYSEG_CACHE_DIR overrides it), at most
-    $FUZZYSEG_CACHE_MAX_MB (default 512) of arrays; `make install` fills it once.
+    $FUZZYSEG_CACHE_MAX_MB (default 512) of arrays; `make install` compiles the kernels
+    once, into the package, and a run copies them from there.
     """
     from ..io.cache import configure
 
