@@ -9,8 +9,13 @@ What is measured, per process (``os.wait4``): CPU user + sys of the whole proces
 time and maximum RSS. MRPT's figure counts ``pf-localization`` alone (the converters
 ``carmen2rawlog`` and ``image2gridmap`` run once, untimed). fuzzyseg's figure is the whole
 ``fuzzyseg localize`` command (imports, reading the log, writing the default outputs)
-with a warm cache; the first run, with an empty cache, is reported beside it. Figures
-are medians of ``--runs`` repetitions (3 by default).
+with a warm cache. Beside it, the *first run*: one run with an empty user cache folder
+and the kernels ``make install`` compiled into the package (docs/formats.md "Caches"), what a
+user's first run costs; and the *fully cold* run: an empty user cache folder without the
+installed kernels (``FUZZYSEG_NO_INSTALLED_KERNELS=1``), so every kernel compiles, what the
+installation saves. Figures are medians of ``--runs`` repetitions (3 by default);
+``--only-first`` measures the first, fully cold and second runs alone, ``--runs`` times
+interleaved, fuzzyseg only, and prints them (no document).
 
 How MRPT is fed (each point is a trap its 2.5.8 sources hold):
 
@@ -43,6 +48,7 @@ fuzzyseg's own ``converged`` flag (docs/formats.md) is reported too.
 
     python -m benchmarks.bench_peer [--runs 3] [--logs office,corridor,intel] [--work DIR]
                                     [--out docs/peer-benchmark.md] [--no-first]
+                                    [--only-first]
 
 Requires ``pf-localization``, ``carmen2rawlog`` and ``image2gridmap`` (Debian package
 ``mrpt-apps``; installed with apt-get when absent and the benchmark runs as root). Intel is
@@ -369,12 +375,18 @@ def prepare(name: str, work: Path, data: Path | None, with_mrpt: bool) -> Case |
     return case
 
 
-def run_fuzzyseg(case: Case, sensors: str, work: Path, cache: Path) -> dict:
-    """One ``fuzzyseg localize`` process with its caches under ``cache``; usage and scores."""
+def run_fuzzyseg(case: Case, sensors: str, work: Path, cache: Path,
+                 installed: bool = True) -> dict:
+    """One ``fuzzyseg localize`` process with its user cache folder ``cache`` (compiled code
+    and arrays; the installed kernels copied in when missing, unless ``installed`` is
+    False); usage and scores."""
     from fuzzyseg_cli.io.results import read_results
 
     out = work / f"{case.name}-{sensors.replace(',', '+')}.localized.mcap"
-    env = {**os.environ, "XDG_CACHE_HOME": str(cache), "NUMBA_CACHE_DIR": str(cache / "numba")}
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME", "FUZZYSEG_NO_CACHE")}
+    env.update({"FUZZYSEG_CACHE_DIR": str(cache),
+                "FUZZYSEG_NO_INSTALLED_KERNELS": "0" if installed else "1"})
     cmd = [fuzzyseg_bin(), "localize", str(case.log), *case.map_args, "--sensors", sensors,
            "--out", str(out), "--quiet"]
     use = run_measured(cmd, env=env)
@@ -439,10 +451,10 @@ def summarize(name: str, runs: list[dict]) -> dict:
 
 def table(rows: list[dict], mrpt_cpu: dict[str, float],
           mrpt_locked_cpu: dict[str, float] | None = None) -> str:
-    head = ("| log | tool | sensors | CPU [s] median (min–max) | first run CPU [s] | wall [s] | "
-            "max RSS [MB] | locked (converged flag) | locked at [s] | converged at [s] | "
-            "position error mean / max [m] | heading error mean [°] | MRPT ÷ fuzzyseg CPU "
-            "(MRPT's locked runs only) |\n"
+    head = ("| log | tool | sensors | CPU [s] median (min–max) | first run CPU [s] (fully "
+            "cold) | wall [s] | max RSS [MB] | locked (converged flag) | locked at [s] | "
+            "converged at [s] | position error mean / max [m] | heading error mean [°] | "
+            "MRPT ÷ fuzzyseg CPU (MRPT's locked runs only) |\n"
             "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n")
     body = []
     locked_cpu = mrpt_locked_cpu or {}
@@ -455,7 +467,8 @@ def table(rows: list[dict], mrpt_cpu: dict[str, float],
                 if r["tool"] == "fuzzyseg" else f"{r['locked']}/{r['runs']}")
         body.append(
             f"| {r['log']} | {r['tool']} | {r['sensors']} | {_f(r['cpu_s'])} "
-            f"({_f(r['cpu_min'])}–{_f(r['cpu_max'])}) | {_f(r.get('first_cpu_s'))} | "
+            f"({_f(r['cpu_min'])}–{_f(r['cpu_max'])}) | {_f(r.get('first_cpu_s'))} "
+            f"({_f(r.get('cold_cpu_s'))}) | "
             f"{_f(r['wall_s'])} | {_f(r['rss_mb'], '.0f')} | {conv} | {_f(r['lock_s'], '.1f')} | "
             f"{_f(r['converged_s'], '.1f')} | "
             f"{_f(r['pos_mean'], '.3f')} / {_f(r['pos_max'], '.2f')} | "
@@ -481,7 +494,9 @@ def render(rows: list[dict], mrpt_cpu: dict[str, float], meta: dict,
         "(imports, reading the log, writing the default outputs: estimates, belief "
         "snapshots), and `pf-localization` alone (the converters run once beforehand, "
         "untimed). fuzzyseg runs with a warm cache (compiled code, band index); *first run* "
-        "is one run with an empty cache folder.",
+        "is one run with an empty user cache folder and the kernels `make install` compiled "
+        "into the package (a user's first run); *fully cold*, in parentheses, one with "
+        "neither (`FUZZYSEG_NO_INSTALLED_KERNELS=1`): every kernel compiles.",
         "* **max RSS**: the process's peak resident memory.",
         f"* **locked**: runs whose position error stays below {LOCK_M} m from some scan to "
         "the end of the log; *locked at* is that scan's time from the first scan (median of "
@@ -499,6 +514,43 @@ def render(rows: list[dict], mrpt_cpu: dict[str, float], meta: dict,
     ])
 
 
+def installed_kernels() -> bool:
+    """Whether the kernels ``make install`` compiles are there for this code."""
+    from fuzzyseg_cli.io import cache
+
+    return cache.installed_dir() is not None
+
+
+def first_runs(case: Case, sensors: str, work: Path, runs: int = 1,
+               warm: Path | None = None,
+               kinds: tuple[str, ...] = ("first", "second", "cold")) -> dict[str, list[float]]:
+    """CPU [s] of ``runs`` interleaved rounds of ``kinds``: a *first* run (an empty user
+    cache folder, the installed kernels copied in), the *second* run on the folder that run
+    left, and a *fully cold* run (an empty folder, no installed kernels). With ``warm``, what
+    the first run compiled and built is copied there (the warm runs' cache)."""
+    got: dict[str, list[float]] = {k: [] for k in kinds}
+    tag = f"{case.name}-{sensors.replace(',', '+')}"
+    for rep in range(runs):
+        for kind in kinds:
+            folder = work / f"cache-{'cold' if kind == 'cold' else 'first'}-{tag}"
+            if kind != "second":
+                shutil.rmtree(folder, ignore_errors=True)
+            r = run_fuzzyseg(case, sensors, work, folder, installed=kind != "cold")
+            got[kind].append(r["cpu_s"])
+            if kind == "first" and warm is not None:
+                shutil.copytree(folder, warm, dirs_exist_ok=True)
+            print(f"{case.name} fuzzyseg {sensors} {kind} run ({rep + 1}/{runs}): "
+                  f"{r['cpu_s']:.2f} s CPU, {r['wall_s']:.1f} s wall, status {r['status']}",
+                  flush=True)
+    for kind, vals in got.items():
+        print(f"{case.name} fuzzyseg {sensors} {kind}: median {np.median(vals):.2f} s CPU "
+              f"({', '.join(f'{v:.2f}' for v in vals)})", flush=True)
+    if "first" in got and "second" in got:
+        print(f"{case.name} fuzzyseg {sensors} first - second: "
+              f"{np.median(got['first']) - np.median(got['second']):.2f} s CPU", flush=True)
+    return got
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="bench_peer", description=__doc__.split("\n")[0])
     p.add_argument("--runs", type=int, default=3, help="Repetitions per tool [3].")
@@ -506,12 +558,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--work", default=None, help="Work folder (logs, maps) [a temp dir].")
     p.add_argument("--out", default=str(DOC), help="Markdown file [docs/peer-benchmark.md].")
     p.add_argument("--no-first", action="store_true", help="Skip the empty-cache first runs.")
+    p.add_argument("--only-first", action="store_true",
+                   help="Only the first, fully cold and second runs (fuzzyseg, --runs times, "
+                        "interleaved); print them, write no document.")
     p.add_argument("--no-mrpt", action="store_true", help="fuzzyseg only.")
     p.add_argument("--note", default="", help="A line to put at the top of the document.")
     args = p.parse_args(argv)
     names = [n.strip() for n in args.logs.split(",") if n.strip()]
     notes: list[str] = []
-    with_mrpt = not args.no_mrpt
+    with_mrpt = not (args.no_mrpt or args.only_first)
+    if not args.no_first and not installed_kernels():
+        print("bench_peer: no installed kernels for this code (make install); the first run "
+              "is a fully cold one")
+        notes.append("The installed kernels were absent: the first run compiled everything.")
     if with_mrpt:
         why = ensure_mrpt()
         if why:
@@ -531,18 +590,20 @@ def main(argv: list[str] | None = None) -> int:
                 "RES.mcap --quiet", "carmen2rawlog -q -w -i LOG.carmen.log -o LOG.rawlog",
                 f"image2gridmap -w -i MAP.png -r {MAP_RES} --px PX --py PY -o MAP.gridmap.gz",
                 "pf-localization LOG.pf.ini"]
+    if args.only_first:
+        for case in cases:
+            for s in ["laser"] + (["laser,sonar"] if case.has_sonar else []):
+                first_runs(case, s, work, args.runs)
+        tmp.cleanup()
+        return 0
     for case in cases:
         sensor_sets = ["laser"] + (["laser,sonar"] if case.has_sonar else [])
         first: dict[str, float] = {}
+        cold: dict[str, float] = {}
         if not args.no_first:
             for s in sensor_sets:
-                cold = work / f"cache-cold-{case.name}-{s.replace(',', '+')}"
-                shutil.rmtree(cold, ignore_errors=True)
-                r = run_fuzzyseg(case, s, work, cold)
-                shutil.copytree(cold, warm, dirs_exist_ok=True)  # what it compiled and built
-                first[s] = r["cpu_s"]
-                print(f"{case.name} fuzzyseg {s} first run (empty cache): {r['cpu_s']:.2f} s CPU",
-                      flush=True)
+                r = first_runs(case, s, work, 1, warm, kinds=("first", "cold"))
+                first[s], cold[s] = r["first"][0], r["cold"][0]
         else:
             for s in sensor_sets:  # warm the cache, untimed
                 run_fuzzyseg(case, s, work, warm)
@@ -564,6 +625,7 @@ def main(argv: list[str] | None = None) -> int:
         for s in sensor_sets:
             row = summarize(case.name, results[s])
             row["first_cpu_s"] = first.get(s)
+            row["cold_cpu_s"] = cold.get(s)
             rows.append(row)
         if mrpt_runs:
             row = summarize(case.name, mrpt_runs)
