@@ -44,6 +44,51 @@ def warm_band_index() -> None:
     build_band_index(PossibilityGrid.ignorance(line_map, cfg), line_map, cfg, "laser", 2.0)
 
 
+def warm_collinear_growth() -> None:
+    """Compile the collinear growth of maps of more than ``COLLINEAR_EXACT_MAX`` segments
+    (a big floor; grid/observe.collinear_extents), on that many random short segments."""
+    import math
+
+    import numpy as np
+
+    from .config import Config
+    from .geometry import line_from_endpoints
+    from .grid.observe import COLLINEAR_EXACT_MAX, collinear_extents
+    from .linemap import LineMap
+
+    rng = np.random.default_rng(0)
+    n = COLLINEAR_EXACT_MAX + 8
+    starts = rng.uniform(0.0, 100.0, (n, 2))
+    line_map = LineMap(starts, starts + rng.uniform(-0.5, 0.5, (n, 2)), np.array(["wall"] * n))
+    cfg = Config().grid
+    p, phi = line_from_endpoints(line_map.starts, line_map.ends)
+    collinear_extents(line_map, p, phi, cfg.collinear_gap, cfg.collinear_offset,
+                      math.radians(cfg.collinear_angle_deg))
+
+
+def warm_predict() -> None:
+    """Compile the motion update's kernels for regions of total ignorance (grid/predict:
+    a moved rectangle of at least ``_UNIFORM_MIN`` cells of alike full heading sets, which
+    the short warm-up log may not reach): a few moves of an ignorant grid of 130 × 130
+    cells, as localize calls them."""
+    import importlib
+
+    import numpy as np
+
+    from .config import Config
+    from .grid.belief import PossibilityGrid
+    from .linemap import LineMap
+
+    predict = importlib.import_module(".grid.predict", __package__)
+    cfg = Config().grid
+    side = 120 * cfg.cell_size  # m
+    line_map = LineMap(np.array([[0.0, 0.0], [0.0, side]]),
+                       np.array([[side, 0.0], [side, side]]), np.array(["wall"] * 2))
+    grid = PossibilityGrid.ignorance(line_map, cfg)
+    for delta in ([0.3, 0.0, 0.05], [0.0, 0.25, -0.1]):
+        predict.predict(grid, np.array(delta), cfg)
+
+
 def steps(tmp: Path) -> list[list[str]]:
     """The CLI commands the warm-up runs, in a work folder ``tmp``: between them they call
     every kernel with every argument type a user's runs call it with."""
@@ -57,6 +102,10 @@ def steps(tmp: Path) -> list[list[str]]:
         # the one-hypothesis belief has kernels of its own (grid/predict.py, update.py)
         ["localize", log, "--sensors", "laser", "--set", "grid.belief=paper", "--out",
          str(tmp / "warm.paper.localized.mcap")],
+        # a fuzzy segment map (from `map`, as for a real log): its band index, as built
+        # (not read from the cache), has arrays of another memory layout
+        ["localize", log, "--map", str(tmp / "warm.map.json"), "--sensors", "laser", "--out",
+         str(tmp / "warm.fuzzymap.localized.mcap")],
     ]
 
 
@@ -75,6 +124,8 @@ def run_steps(quiet: bool = True) -> int:
             if rc != 0:
                 return rc
     warm_band_index()
+    warm_collinear_growth()
+    warm_predict()
     return 0
 
 
