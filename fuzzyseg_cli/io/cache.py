@@ -310,26 +310,32 @@ def installed_dir() -> Path | None:
     return d if d.is_dir() else None
 
 
-def _link_copy(src: Path, dst: Path) -> bool:
+def _link_copy(src: Path, dst: Path) -> bool | None:
     """Copy ``src`` to ``dst`` unless ``dst`` exists: written to a temporary name in
     ``dst``'s folder and hard-linked to ``dst`` (which fails, leaving ``dst`` alone, when
-    another process made it first). True when this call made ``dst``."""
+    another process made it first). True when this call made ``dst``; False when it was
+    there with the same bytes (another worker's copy); None when it holds other bytes."""
+    data = src.read_bytes()
     fd, tmp = tempfile.mkstemp(prefix=f".{dst.name[:40]}.", suffix=".tmp", dir=dst.parent)
     try:
-        with os.fdopen(fd, "wb") as f, open(src, "rb") as g:
-            shutil.copyfileobj(g, f)
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
         try:
             os.link(tmp, dst)
+            return True
         except FileExistsError:
-            return False
+            pass
         except OSError:  # a file system without hard links: rename, unless made meanwhile
-            if dst.exists():
-                return False
-            os.replace(tmp, dst)
-        return True
+            if not dst.exists():
+                os.replace(tmp, dst)
+                return True
     finally:
         if os.path.lexists(tmp):
             os.unlink(tmp)
+    try:
+        return False if dst.read_bytes() == data else None
+    except OSError:
+        return None
 
 
 def seed_compiled_code(folder: Path, source: Path | None = None) -> int:
@@ -337,8 +343,9 @@ def seed_compiled_code(folder: Path, source: Path | None = None) -> int:
     numba cache folder ``folder``; the number of files copied.
 
     Per function, the data files and then the index (:func:`_link_copy`: an existing file
-    is never replaced); a function whose index or any data file is in ``folder`` already is
-    skipped, as its entries are the user's own (numba validates and rewrites them). A
+    is never replaced; the index only when every data file holds the installed bytes); a
+    function whose index or any data file is in ``folder`` already is skipped, as its
+    entries are the user's own (numba validates and rewrites them). A
     marker ``.seeded-CODE_ID`` then makes later runs skip this (one ``stat``). Safe with
     several processes at once; any OS error (a read-only folder) just stops the copy.
     """
@@ -359,8 +366,8 @@ def seed_compiled_code(folder: Path, source: Path | None = None) -> int:
                 continue
             sub.mkdir(parents=True, exist_ok=True)
             made = [_link_copy(p, sub / p.name) for p in data]
-            copied += sum(made)
-            if all(made) and _link_copy(index, sub / index.name):
+            copied += sum(m is True for m in made)
+            if all(m is not None for m in made) and _link_copy(index, sub / index.name):
                 copied += 1
         marker.touch()
     except OSError:

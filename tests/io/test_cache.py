@@ -308,3 +308,15 @@ def test_installed_kernels_are_loaded_by_numba_not_compiled(tmp_path):
     other = tmp_path / "user2"
     code = code.replace("== 42", "== 63")
     assert run(other, other, built) == (0, 1)  # edited source: the copy is not used
+
+
+def test_link_copy_makes_a_file_once_and_tells_a_foreign_one(tmp_path):
+    src = tmp_path / "src.nbc"
+    src.write_bytes(b"compiled")
+    dst = tmp_path / "dst.nbc"
+    assert cache._link_copy(src, dst) is True and dst.read_bytes() == b"compiled"
+    assert cache._link_copy(src, dst) is False  # another worker's identical copy
+    dst.unlink()
+    dst.write_bytes(b"the user's")
+    assert cache._link_copy(src, dst) is None and dst.read_bytes() == b"the user's"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dst.nbc", "src.nbc"]
