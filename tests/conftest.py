@@ -43,7 +43,8 @@ def _restore_cache_settings(monkeypatch):
     from fuzzyseg_cli.io import cache
 
     monkeypatch.setattr(cache, "_enabled", cache._enabled)
-    for name in ("NUMBA_CACHE_DIR", "FUZZYSEG_CACHE_DIR", "FUZZYSEG_NO_CACHE"):
+    for name in ("NUMBA_CACHE_DIR", "FUZZYSEG_CACHE_DIR", "FUZZYSEG_NO_CACHE",
+                 "FUZZYSEG_NO_INSTALLED_KERNELS"):
         if name in os.environ:
             monkeypatch.setenv(name, os.environ[name])
         else:
