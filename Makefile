@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 
 # compile the numeric kernels once, into the package (fuzzyseg_cli/_kernels/CODE_ID/, not in
 # git), so that no run compiles them (docs/formats.md "Caches"): about 2.5 min of CPU after
-# a change to the code, about a second when they are built already
+# a change to the code, 0.2 s when they are built already
 kernels: $(STAMP)
 	$(BIN)/python -m fuzzyseg_cli.warmup
 
