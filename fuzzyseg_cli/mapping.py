@@ -24,9 +24,8 @@ import numpy as np
 
 from .errors import FuzzysegError
 from .io.linemap import load_line_map
-from .io.rosmap import read_ros_map
+from .io.rosmap import no_walls, read_ros_map
 from .linemap import MATERIALS, LineMap
-from .segments.fit import fit_line, iterative_end_point_fit
 
 THIN_WALL_GAP = 1.5  # cells, parallel lines closer than this are the two sides of one wall
 THIN_WALL_ANGLE = math.radians(5.0)  # rad, "parallel" for the thin-wall test
@@ -126,6 +125,8 @@ def _fit_group(pts: np.ndarray, delta_max: float) -> tuple[np.ndarray, np.ndarra
     """Fit a line to a group of points (k, 2) [m]; refit once on its inliers (points within
     ``delta_max`` of the first fit). Returns the segment (start, end): the first and last
     inlier projected on the line."""
+    from .segments.fit import fit_line  # numba: imported where lines are fitted, not with
+    #                                     this module, so a map is read and refused without it
     rho, theta, _ = fit_line(pts)
     n = np.array([math.cos(theta), math.sin(theta)])
     d = pts @ n - rho
@@ -143,6 +144,8 @@ def _fits(a: np.ndarray, b: np.ndarray, delta_max: float) -> bool:
     (not up and back down the two sides of a thin wall), ≥ MERGE_INLIERS of their points
     lie within ``delta_max`` of it and none farther than MERGE_OUTLIER × ``delta_max`` (so
     a speck on a wall does not cut it)."""
+    from .segments.fit import fit_line
+
     if float((a[-1] - a[0]) @ (b[-1] - b[0])) <= 0.0:
         return False
     pts = np.vstack([a, b])
@@ -159,6 +162,8 @@ def polyline_segments(points: np.ndarray, delta_max: float, n_min: int, closed: 
     still fits one line (:func:`_fits`; for a closed chain across the seam too), and fit
     each group (:func:`_fit_group`).
     """
+    from .segments.fit import iterative_end_point_fit
+
     pts = np.asarray(points, dtype=float)
     if len(pts) < max(n_min, 2):
         return []
@@ -242,9 +247,9 @@ def load_ros_map(yaml_path: str | os.PathLike[str], *, delta_max: float = 0.05, 
     ``delta_max`` [m]: split-and-merge tolerance; ``n_min``: fewest cells per line;
     ``min_length`` [m]: shorter lines are dropped. Frame ``map``, metres.
     """
-    grid = read_ros_map(yaml_path)
+    grid = read_ros_map(yaml_path, require_walls=True)
     if not grid.occupied.any():
-        raise FuzzysegError(f"{yaml_path}: the map has no occupied cells: no walls to trace")
+        raise no_walls(yaml_path)
     line_map = occupancy_to_line_map(grid.occupied, grid.free, grid.resolution, grid.origin,
                                      delta_max=delta_max, n_min=n_min, min_length=min_length)
     if grid.materials is not None:  # a map exported by fuzzyseg: its glass and dark kept

@@ -160,14 +160,15 @@ def localize(log_paths: tuple[str, ...], map_path: str | None, sensors: str | No
     progress = progress_for("localize", quiet or as_json, counting="localizing cycle",
                             phase="reading the log")
     from ..budget import check_grid
-    _compile_notice(quiet or as_json)
     from ..io.results import write_results
 
     target = Path(out) if out else LOGS / f"{file_stem(log_path)}.localized.mcap"
     _refuse_same(target, log_path, map_path)
     line_map = None
     if map_path:  # before the log: a bad map is refused before the long read
+        from ..io.cache import preload_blas_table
         from ..mapping import load_map
+        preload_blas_table()  # a ROS map's tracing runs kernels (_compile_notice)
         line_map = load_map(map_path)
     log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame,
                     _wanted(sensors), salvage)
@@ -177,6 +178,7 @@ def localize(log_paths: tuple[str, ...], map_path: str | None, sensors: str | No
             raise FuzzysegError(f"{log_path}: the log carries no map.json; give --map MAP")
         line_map = log.line_map
     check_grid(line_map, cfg.grid)  # before the (slow) import of the loop and any allocation
+    _compile_notice(quiet or as_json, progress)
     progress.phase("building the band index")  # until the first cycle has run
     from ..localize import localize as run_localization
 

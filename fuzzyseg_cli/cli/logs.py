@@ -60,7 +60,6 @@ def simulate(world: str, duration: float | None, seed: int | None, route: str | 
     from ..sim.worlds import load_world, world_name
 
     cfg = load_config(config_path, sets)
-    _compile_notice(quiet)
     sim = cfg.sim
     if duration is not None:
         if duration <= 0:
@@ -72,6 +71,7 @@ def simulate(world: str, duration: float | None, seed: int | None, route: str | 
     waypoints = load_route(route) if route else None
     name = world_name(world)
     target = Path(out) if out else LOGS / f"{name}-seed{sim.seed}.mcap"
+    _compile_notice(quiet)
     t0 = time.perf_counter()
     with Progress("simulate", quiet, counting="simulating",
                   phase="preparing the world") as progress:
@@ -106,7 +106,6 @@ def segments(log_path: str, out: str | None, sensors: str | None, as_json: bool,
       fuzzyseg segments logs/office-seed0.mcap --sensors laser --out /tmp/seg.mcap
     """
     cfg = load_config(config_path, sets)
-    _compile_notice(quiet or as_json)
     import numpy as np
 
     from ..io.segfile import write_segments
@@ -119,6 +118,7 @@ def segments(log_path: str, out: str | None, sensors: str | None, as_json: bool,
         log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame,
                         _wanted(sensors), salvage)
         use = _sensors(sensors, log)
+        _compile_notice(quiet or as_json, progress)
         t0 = time.process_time()
         stamps, laser, sonar = segments_from_log(log, cfg, use, progress=progress)
         cpu = time.process_time() - t0

@@ -57,9 +57,8 @@ def map_cmd(log_path: str | None, poses: str, from_grid: str | None, sensors: st
     from ..io.linemap import save_line_map
 
     progress = progress_for("map", quiet, counting="extracting and fusing segments",
-                            phase="reading the log")
+                            phase="reading the map" if from_grid else "reading the log")
     cfg = load_config(config_path, sets)
-    _compile_notice(quiet)
     reference = None
     if from_grid:
         from ..mapping import load_ros_map
@@ -70,13 +69,12 @@ def map_cmd(log_path: str | None, poses: str, from_grid: str | None, sensors: st
         if plot:
             _refuse_same(Path(plot), from_grid)
         progress.phase("tracing the map's walls")
+        from ..io.cache import preload_blas_table
+        preload_blas_table()  # the tracing runs kernels (a few, no compile notice for them)
         line_map = load_ros_map(from_grid)
     else:
         if not log_path:
             raise FuzzysegError("missing LOG (or --from-grid MAP.yaml); see fuzzyseg map --help")
-        from ..fusion import build_global_map
-        from ..io.results import read_results
-
         target = Path(out) if out else LOGS / f"{file_stem(log_path)}.map.json"
         est_path = poses.split(":", 1)[1] if poses.startswith("estimate:") else None
         _refuse_same(target, log_path, est_path)
@@ -84,7 +82,12 @@ def map_cmd(log_path: str | None, poses: str, from_grid: str | None, sensors: st
             _refuse_same(Path(plot), log_path, est_path)
         log = _read_log(log_path, scan_topic, odom_topic, sonar_topic, base_frame,
                         _wanted(sensors), salvage)
+        # imported once the log is read: numba's import (~0.5 s) would otherwise come
+        # before a damaged log's one-line refusal, and a progress line with it
+        from ..fusion import build_global_map
+
         use = _sensors(sensors, log)
+        _compile_notice(quiet, progress)
         reference = log.line_map
         if poses == "ground_truth":
             if log.ground_truth is None:
@@ -94,6 +97,7 @@ def map_cmd(log_path: str | None, poses: str, from_grid: str | None, sensors: st
         elif poses == "odometry":
             track = log.odom
         elif poses.startswith("estimate:"):
+            from ..io.results import read_results
             from ..records import PoseTrack
             progress.phase("reading the estimates")
             run = read_results(poses.split(":", 1)[1])

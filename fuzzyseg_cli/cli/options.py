@@ -9,11 +9,15 @@ import shutil
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
 from ..errors import FuzzysegError
 from ..records import sensor_names
+
+if TYPE_CHECKING:
+    from .progress import Progress
 
 LOGS = Path("logs")
 MIN_FREE_BYTES = 1 << 20  # an output folder with less free space is refused before any work
@@ -134,16 +138,20 @@ def salvage_option(f: Callable) -> Callable:
 # --- the commands -----------------------------------------------------------------------
 
 
-def _compile_notice(quiet: bool) -> None:
-    """One line on stderr when this run must compile the numeric kernels first. (The
-    commands that run kernels call this first: it also preloads the BLAS table numba's
-    first kernel call checks for, io/cache.preload_blas_table.)"""
+def _compile_notice(quiet: bool, progress: Progress | None = None) -> None:
+    """One line on stderr when this run must compile the numeric kernels first. The
+    commands that run kernels call this once their inputs are read and checked (so that a
+    refused input stays one line) and before the first kernel; it also preloads the BLAS
+    table numba's first kernel call checks for (io/cache.preload_blas_table). ``progress``:
+    the running reporter, whose terminal line is cleared first."""
     from ..io.cache import compiled_code_cached, preload_blas_table
 
     preload_blas_table()
 
     folder = os.environ.get("NUMBA_CACHE_DIR")
     if not quiet and folder and not compiled_code_cached(Path(folder)):
+        if progress is not None:
+            progress.suspend()
         click.echo("fuzzyseg: compiling the numeric kernels (once; later runs reuse them from "
                    f"{folder})", err=True)
 

@@ -23,6 +23,7 @@ The walls are traced into lines by :mod:`fuzzyseg_cli.mapping`.
 from __future__ import annotations
 
 import math
+import mmap
 import os
 import re
 from dataclasses import dataclass
@@ -45,9 +46,20 @@ BYTES_PER_PIXEL = 8  # bytes at peak per pixel of an 8-bit map (image, masks, ed
 
 
 # ----------------------------------------------------------------------------- reading
+def _file_bytes(path: Path) -> bytes | mmap.mmap:
+    """The file's bytes: mapped read-only when it can be (a regular, non-empty file: a
+    400 MB map image is then not copied), else read."""
+    try:
+        with open(path, "rb") as f:
+            return mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+    except (OSError, ValueError):  # empty, or not a regular file
+        return path.read_bytes()
+
+
 def _read_pgm(path: Path) -> np.ndarray:
-    """A PGM (P5 binary or P2 text) as float values scaled to 0–255, shape (rows, cols)."""
-    data = path.read_bytes()
+    """A PGM (P5 binary or P2 text) as values scaled to 0–255, shape (rows, cols): an 8-bit
+    image as its bytes (read-only), else floats."""
+    data = _file_bytes(path)
     tokens: list[bytes] = []
     pos = 0
     while len(tokens) < 4:
@@ -76,7 +88,7 @@ def _read_pgm(path: Path) -> np.ndarray:
         values = raw[:count].astype(float)
     else:
         try:
-            values = np.array(data[pos:].split()[:count], dtype=float)
+            values = np.array(bytes(data[pos:]).split()[:count], dtype=float)
         except ValueError:
             raise FuzzysegError(f"{path}: PGM image has a non-numeric pixel") from None
         if values.size < count:
@@ -122,7 +134,8 @@ def occupancy_from_image(values: np.ndarray, *, mode: str = "trinary", negate: b
         occ_lut, free_lut = occupancy_from_image(np.arange(256.0), mode=mode, negate=negate,
                                                  occupied_thresh=occupied_thresh,
                                                  free_thresh=free_thresh)
-        occ, free = occ_lut[values], free_lut[values]
+        lo, hi = (int(values.min()), int(values.max())) if values.size else (0, 0)
+        occ, free = _lookup(occ_lut, values, lo, hi), _lookup(free_lut, values, lo, hi)
         if alpha is not None and mode != "raw":  # as below: alpha counts in image modes
             occ &= alpha >= 1.0
             free &= alpha >= 1.0
@@ -143,6 +156,25 @@ def occupancy_from_image(values: np.ndarray, *, mode: str = "trinary", negate: b
     return known & (p > occupied_thresh), known & (p < free_thresh)
 
 
+
+
+def _lookup(table: np.ndarray, values: np.ndarray, lo: int, hi: int) -> np.ndarray:
+    """``table[values]`` for a bool table over the 256 byte values, where the image's values
+    span ``lo..hi``: a class that holds none or all of that span, or one run of it, is made
+    by one comparison pass instead of a table lookup per pixel (several times faster; a
+    20000² map is 400 M pixels). The same cells either way."""
+    span = table[lo:hi + 1]
+    if not span.any():
+        return np.zeros(values.shape, dtype=bool)
+    if span.all():
+        return np.ones(values.shape, dtype=bool)
+    edges = np.flatnonzero(np.diff(span.astype(np.int8)))  # where the class starts or ends
+    if len(edges) > 2 or (len(edges) == 2 and not span[edges[0] + 1]):
+        return table[values]  # more than one run: the lookup
+    if len(edges) == 2:  # one run inside the span
+        return (values > lo + edges[0]) & (values <= lo + edges[1])
+    cut = lo + int(edges[0])
+    return values > cut if span[-1] else values <= cut
 
 
 @dataclass
@@ -167,8 +199,15 @@ def _is_number(value: object) -> bool:
             and math.isfinite(value) and abs(value) < 1e9)
 
 
-def read_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
-    """Read a ROS ``map_server`` YAML and its image (module docstring)."""
+def no_walls(path: object) -> FuzzysegError:
+    """The error for a map without one occupied cell."""
+    return FuzzysegError(f"{path}: the map has no occupied cells: no walls to trace")
+
+
+def read_ros_map(yaml_path: str | os.PathLike[str], *, require_walls: bool = False) -> RosMap:
+    """Read a ROS ``map_server`` YAML and its image (module docstring). ``require_walls``:
+    refuse a map without occupied cells (:func:`no_walls`); an 8-bit image none of whose
+    pixel values is occupied is refused before its cells are classified."""
     path = Path(yaml_path)
     meta = read_yaml(path, "map YAML")
     for key in ("image", "resolution", "origin"):
@@ -196,6 +235,11 @@ def read_ros_map(yaml_path: str | os.PathLike[str]) -> RosMap:
                             "numbers (thresholds from 0 to 1)") from None
     image_path = Path(image) if Path(image).is_absolute() else path.parent / image
     values, alpha = _read_image(image_path)
+    if require_walls and values.dtype == np.uint8 and values.size:
+        occ_lut = occupancy_from_image(np.arange(256.0), mode=mode, negate=negate,
+                                       occupied_thresh=occ_t, free_thresh=free_t)[0]
+        if not occ_lut[int(values.min()):int(values.max()) + 1].any():
+            raise no_walls(yaml_path)
     occupied, free = occupancy_from_image(values, mode=mode, negate=negate,
                                           occupied_thresh=occ_t, free_thresh=free_t,
                                           alpha=alpha)

@@ -95,3 +95,63 @@ def test_a_bad_materials_key_is_one_error(exported, value):
     floor.write_text("\n".join(lines) + "\n")
     with pytest.raises(FuzzysegError, match=MATERIALS_KEY):
         read_ros_map(floor)
+
+
+# ------------------------------------------------------------ classifying 8-bit images
+@pytest.mark.parametrize("seed", range(4))
+def test_the_class_lookup_shortcuts_give_the_table_lookup(seed):
+    """_lookup's comparison passes (no value, every value, one run of the image's span)
+    classify every pixel as the table does, for random tables and spans."""
+    from fuzzyseg_cli.io.rosmap import _lookup
+
+    rng = np.random.default_rng(seed)
+    for _ in range(500):
+        table = np.zeros(256, dtype=bool)
+        for _ in range(rng.integers(0, 4)):
+            a = int(rng.integers(0, 256))
+            table[a:int(rng.integers(a, 257))] = True
+        lo = int(rng.integers(0, 256))
+        hi = int(rng.integers(lo, 256))
+        values = rng.integers(lo, hi + 1, size=(6, 7)).astype(np.uint8)
+        values.flat[:2] = lo, hi
+        got = _lookup(table, values, lo, hi)
+        assert got.dtype == bool and got.flags.writeable
+        np.testing.assert_array_equal(got, table[values])
+
+
+def _pgm(tmp_path, img, name="m"):
+    h, w = img.shape
+    (tmp_path / f"{name}.pgm").write_bytes(b"P5\n%d %d\n255\n" % (w, h) + img.tobytes())
+    yaml = tmp_path / f"{name}.yaml"
+    yaml.write_text(f"image: {name}.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n")
+    return yaml
+
+
+def test_an_all_free_map_is_refused_before_its_cells_are_classified(tmp_path, monkeypatch):
+    import fuzzyseg_cli.io.rosmap as rosmap
+
+    yaml = _pgm(tmp_path, np.full((50, 60), 254, dtype=np.uint8))
+    assert not read_ros_map(yaml).occupied.any()  # a valid map, read as such
+    monkeypatch.setattr(rosmap, "_lookup", lambda *a: pytest.fail("cells classified"))
+    with pytest.raises(FuzzysegError, match="no occupied cells"):
+        read_ros_map(yaml, require_walls=True)
+    with pytest.raises(FuzzysegError, match="no occupied cells"):
+        load_map(yaml)
+
+
+def test_a_mapped_image_reads_as_the_file_read_whole(tmp_path):
+    """The P5 image is memory-mapped: same cells as reading the bytes; an empty image
+    file (which cannot be mapped) is one error."""
+    import fuzzyseg_cli.io.rosmap as rosmap
+
+    rng = np.random.default_rng(1)
+    img = rng.choice(np.array([0, 100, 205, 254], dtype=np.uint8), size=(40, 30))
+    yaml = _pgm(tmp_path, img)
+    m = read_ros_map(yaml)
+    v = np.frombuffer((tmp_path / "m.pgm").read_bytes()[-img.size:], np.uint8).reshape(img.shape)
+    occ, free = rosmap.occupancy_from_image(v.astype(float))
+    np.testing.assert_array_equal(m.occupied, occ)
+    np.testing.assert_array_equal(m.free, free)
+    (tmp_path / "m.pgm").write_bytes(b"")
+    with pytest.raises(FuzzysegError, match="truncated header"):
+        read_ros_map(yaml)
