@@ -115,7 +115,7 @@ def typestore_from_definitions(definitions: dict[str, str]) -> tuple[Typestore, 
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     store = get_typestore(Stores.EMPTY)
-    fallback = typestore()
+    fallback: Typestore | None = None  # Humble, built only if a definition fails (~0.2 s)
     unknown: list[str] = []
     for name, text in definitions.items():
         if name in store.fielddefs:
@@ -127,6 +127,7 @@ def typestore_from_definitions(definitions: dict[str, str]) -> tuple[Typestore, 
             continue
         except Exception:  # noqa: BLE001 - any parse/conflict problem: try Humble below
             pass
+        fallback = fallback or typestore()
         if name in fallback.fielddefs:
             subdefs: dict[str, tuple[str, str]] = {}
             fallback.gendefhash(name, subdefs, 2)
