@@ -34,8 +34,8 @@ test: $(STAMP)
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -p no:cacheprovider -m "not slow and not realdata"
 
-# the readers fuzzed with 20 000 mutated inputs each (MCAP, CARMEN, line map, map YAML,
-# TOML: 100 000 in all), at low priority; only FuzzysegError may escape
+# the readers fuzzed with 20 000 mutated inputs each (MCAP, CARMEN, line map, map YAML, map image,
+# TOML: 120 000 in all), at low priority; only FuzzysegError may escape
 FUZZ_EXAMPLES ?= 20000
 fuzz: $(STAMP)
 	FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) FUZZ_PROGRESS=$(CURDIR)/.venv/fuzz-progress.txt \

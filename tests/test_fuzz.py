@@ -1,7 +1,7 @@
 """Fuzzing the readers: mutated inputs end in FuzzysegError or a result, never anything else.
 
 A bounded run in the suite (``FUZZ_EXAMPLES`` per reader, default 40); ``make fuzz`` runs
-20 000 per reader (100 000 inputs).
+20 000 per reader (120 000 inputs: MCAP, CARMEN, line map, map YAML, map image, TOML).
 """
 
 import gzip
@@ -20,6 +20,7 @@ from fuzzyseg_cli.io.linemap import line_map_from_json
 from fuzzyseg_cli.io.logs import log_info, read_log, write_log
 from fuzzyseg_cli.io.rosmap import read_ros_map
 from fuzzyseg_cli.linemap import LineMap
+from fuzzyseg_cli.mapping import load_map
 from fuzzyseg_cli.records import LaserScans, Log, PoseTrack, SonarReadings
 
 EXAMPLES = int(os.environ.get("FUZZ_EXAMPLES", "40"))
@@ -63,6 +64,11 @@ def seeds(tmp_path_factory):
                            ).to_json().encode(),
         "yaml": b"image: m.pgm\nresolution: 0.05\norigin: [-1.0, 2.0, 0.0]\nnegate: 0\n"
                 b"occupied_thresh: 0.65\nfree_thresh: 0.196\nmode: trinary\n",
+        # a room 12 x 10 cells: free inside, walls around, one unknown corner
+        "pgm": b"P5\n# fuzz\n12 10\n255\n" + bytes(
+            [0 if r in (0, 9) or c in (0, 11) else (205 if r + c < 4 else 254)
+             for r in range(10) for c in range(12)]),
+        "pgm2": b"P2\n4 3\n255\n0 254 254 205\n0 254 254 205\n0 0 0 0\n",
         "toml": b"[grid]\ncell_size = 0.2\nmargin = 0.5\n[laser]\nn_min = 8\n"
                 b"[sim]\nlaser_mount = [0.2, 0.0, 0.0]\n",
     }
@@ -148,6 +154,20 @@ def test_fuzz_map_yaml(seeds, tmp_path_factory, spec):
     data = mutate(seeds["yaml"], spec.draw(mutations(seeds["yaml"])))
     (folder / "m.yaml").write_bytes(data)
     only_ours(read_ros_map, folder / "m.yaml")
+
+
+@given(spec=st.data(), text=st.booleans())
+@FUZZ
+def test_fuzz_map_image(seeds, tmp_path_factory, spec, text):
+    """A mutated PGM image (binary P5 or text P2) behind a valid YAML: read, and traced
+    into walls."""
+    seed = seeds["pgm2" if text else "pgm"]
+    folder = tmp_path_factory.getbasetemp() / "fuzzimage"
+    folder.mkdir(exist_ok=True)
+    (folder / "m.yaml").write_bytes(seeds["yaml"])
+    (folder / "m.pgm").write_bytes(mutate(seed, spec.draw(mutations(seed))))
+    only_ours(read_ros_map, folder / "m.yaml")
+    only_ours(load_map, folder / "m.yaml")
 
 
 @given(spec=st.data())

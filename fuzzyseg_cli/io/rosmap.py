@@ -80,12 +80,13 @@ def _read_pgm(path: Path) -> np.ndarray:
     if magic == b"P5":
         pos += 1  # one whitespace byte ends the header
         dtype = np.dtype(">u2") if maxval > 255 else np.dtype(np.uint8)
-        raw = np.frombuffer(data, dtype=dtype, count=-1, offset=pos)
-        if raw.size < count:
-            raise FuzzysegError(f"{path}: PGM image is truncated ({raw.size} of {count} pixels)")
+        have = max(len(data) - pos, 0) // dtype.itemsize
+        if have < count:
+            raise FuzzysegError(f"{path}: PGM image is truncated ({have} of {count} pixels)")
+        raw = np.frombuffer(data, dtype=dtype, count=count, offset=pos)
         if dtype == np.uint8 and maxval == 255:  # kept as bytes: a 20000² map is 400 MB
-            return raw[:count].reshape(height, width)
-        values = raw[:count].astype(float)
+            return raw.reshape(height, width)
+        values = raw.astype(float)
     else:
         try:
             values = np.array(bytes(data[pos:]).split()[:count], dtype=float)
