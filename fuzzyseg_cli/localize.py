@@ -39,11 +39,11 @@ from .config import Config
 from .errors import FuzzysegError
 from .geometry import compose, relative, wrap_angle
 from .grid.belief import PossibilityGrid, active_window
-from .grid.estimate import Estimate, estimate, tracked_height
+from .grid.estimate import Estimate, estimate
 from .grid.observe import Observer
 from .grid.predict import predict
 from .grid.refine import match_segments, refine_pose
-from .grid.update import moved_enough, update
+from .grid.update import APPLIED, OFF_TRACK, OUTLIER, gated_update, moved_enough
 from .linemap import LineMap
 from .records import (
     BeliefSnapshot,
@@ -192,29 +192,7 @@ def gap_cycles(scan_stamps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return all_stamps[order], all_index[order]
 
 
-_APPLIED, _OUTLIER, _OFF_TRACK = 0, 1, 2  # what became of an offered observation
-_CELL_ARRAYS = ("height", "heading", "core", "support", "height2", "heading2", "core2",
-                "support2")
-
-
-def _save_cells(grid: PossibilityGrid, window: tuple[int, int, int, int], cells: np.ndarray
-                ) -> tuple:
-    """What an update inside ``window`` touching ``cells`` (flat indices) may write: the
-    window's cell values, those of ``cells``, every bias, ``live`` and ``unfull``."""
-    r0, r1, c0, c1 = window
-    arrays = [getattr(grid, n) for n in _CELL_ARRAYS]
-    return (window, cells, [a[r0:r1, c0:c1].copy() for a in arrays],
-            [a.reshape(-1)[cells] for a in arrays], grid.bias.copy(), grid.live, grid.unfull)
-
-
-def _restore_cells(grid: PossibilityGrid, saved: tuple) -> None:
-    """Undo an update: ``saved`` (:func:`_save_cells`) written back."""
-    (r0, r1, c0, c1), cells, win, at, bias, grid.live, grid.unfull = saved
-    for name, w, v in zip(_CELL_ARRAYS, win, at, strict=True):
-        a = getattr(grid, name)
-        a[r0:r1, c0:c1] = w
-        a.reshape(-1)[cells] = v
-    grid.bias[...] = bias
+_APPLIED, _OUTLIER, _OFF_TRACK = APPLIED, OUTLIER, OFF_TRACK  # an offered observation's fate
 
 
 class Localizer:
@@ -245,6 +223,11 @@ class Localizer:
         self.observer = Observer(self.grid, line_map.merged(), gcfg,
                                  laser_range=laser.range_max if laser is not None else None,
                                  sonar_range=sonar.max_range if sonar is not None else None)
+        # the band index of each sensor given (built, or read from the cache) is set-up
+        # per map, like the grid: not a cost of the first cycle that needs it
+        for kind, given in (("laser", laser), ("sonar", sonar)):
+            if given is not None:
+                self.observer.band(kind)
         self.local_map = fusion.LocalMap(config.fusion)
         self.ring = sonar_ring(sonar, config.sonar) if sonar is not None else None
         self.updates = 0  # grid updates so far
@@ -461,22 +444,10 @@ class Localizer:
         window = self._window()
         model = self.observer.model(obs, j, window, self.grid)
         gate = sum(self._recent) < gcfg.lost_after
-        saved, before = None, None
-        if prior is not None and gate and gcfg.track_gate > 0.0:
-            before = share if share is not None else tracked_height(
-                self.grid, gcfg, prior, window, angle_deg, extra_radius)
-            if before > 0.0:
-                saved = _save_cells(self.grid, window, model.cells)
-        _, applied = update(self.grid, model, gcfg, window, gate=gate)
-        if not applied:
-            return _OUTLIER, before
-        if saved is None:
-            return _APPLIED, None
-        after = tracked_height(self.grid, gcfg, prior, window, angle_deg, extra_radius)
-        if after < gcfg.track_gate * before:
-            _restore_cells(self.grid, saved)
-            return _OFF_TRACK, before
-        return _APPLIED, after
+        tracked = prior is not None and gate and gcfg.track_gate > 0.0
+        # the update, the tracked share before and after, and the undo: one compiled call
+        return gated_update(self.grid, model, gcfg, window, gate, prior if tracked else None,
+                            angle_deg, extra_radius, share)
 
     def run(self, log: Log, sensors: tuple[str, ...],
             progress: Callable[[int, int], None] | None = None) -> LocalizationRun:

@@ -43,7 +43,7 @@ from numba import njit
 
 from ..config import GridConfig
 from ..geometry import wrap_angle
-from .belief import FULL, PossibilityGrid
+from .belief import FULL, PossibilityGrid, wrap
 
 _BINS = 720  # heading bins of the box's interval (0.5°)
 
@@ -214,6 +214,79 @@ def tracked_height(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray,
     angle = config.track_angle_deg if angle_deg is None else angle_deg
     return _tracked_best(grid, prior, config.track_radius + extra_radius, math.radians(angle),
                          config.track_level * hmax) / hmax
+
+
+def tracked_share_compiled(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray,
+                           window: tuple[int, int, int, int], angle_deg: float | None = None,
+                           extra_radius: float = 0.0) -> float:
+    """:func:`tracked_height` by the compiled :func:`tracked_share` (the same digits)."""
+    angle = config.track_angle_deg if angle_deg is None else angle_deg
+    x0, y0 = grid.origin
+    return tracked_share(
+        grid.height.reshape(-1), grid.heading.reshape(-1), grid.core.reshape(-1),
+        grid.height2.reshape(-1), grid.heading2.reshape(-1), grid.core2.reshape(-1),
+        grid.offset_x.reshape(-1), grid.offset_y.reshape(-1), grid.shape[1], float(x0),
+        float(y0), float(grid.cell_size), float(prior[0]), float(prior[1]), float(prior[2]),
+        config.track_radius + extra_radius, math.radians(angle), float(config.track_level),
+        *(int(v) for v in window))
+
+
+@njit(cache=True)
+def _outside_core(centre, core, ref, full32):  # noqa: ANN001, ANN202
+    """How far [rad] heading ``ref`` lies outside the core (centre ± core, core capped at
+    π in float32) of one heading set: ``_toward``'s second output, for one cell."""
+    k = np.float64(min(core, full32))
+    off = wrap(ref - np.float64(centre))
+    inside = min(max(off, -k), k)
+    return abs(off - inside)
+
+
+@njit(cache=True)
+def tracked_share(h, c, k, h2, c2, k2, ox, oy, cols, x0, y0, cs, px, py, pth, radius,
+                  angle, track_level, r0, r1, c0, c1):  # noqa: ANN001, ANN202
+    """:func:`tracked_height` on flat (row-major, ``cols`` columns) float32 belief arrays:
+    height, heading, core of both hypotheses and the sub-cell offsets [cells]; grid origin
+    ``(x0, y0)`` [m] and cell size ``cs`` [m]; the prior ``(px, py, pth)`` [m, m, rad] in
+    ``map``; ``radius`` [m], ``angle`` [rad]; ``track_level`` [-] of the highest height in
+    the window rows r0..r1-1, cols c0..c1-1. The share [-], the same digits as the numpy
+    :func:`tracked_height` (:func:`_tracked_best`)."""
+    if r0 >= r1 or c0 >= c1:
+        return 0.0
+    hmax32 = h[r0 * cols + c0]
+    for r in range(r0, r1):
+        for q in range(r * cols + c0, r * cols + c1):
+            if h[q] > hmax32:
+                hmax32 = h[q]
+    hmax = np.float64(hmax32)
+    if hmax <= 0.0:
+        return 0.0
+    level = track_level * hmax
+    rows = len(h) // cols
+    reach = int(math.ceil(radius / cs))
+    pr = int(math.floor((py - y0) / cs))
+    pc = int(math.floor((px - x0) / cs))
+    b0, b1 = max(0, pr - reach), min(rows, pr + reach + 1)
+    b2, b3 = max(0, pc - reach), min(cols, pc + reach + 1)
+    if b0 >= b1 or b2 >= b3:
+        return 0.0
+    full32 = np.float32(math.pi)
+    cs32 = np.float32(cs)
+    best = 0.0
+    for r in range(b0, b1):
+        yc = y0 + (r + 0.5) * cs
+        for col in range(b2, b3):
+            q = r * cols + col
+            w1 = np.float64(h[q]) if _outside_core(c[q], k[q], pth, full32) <= angle else 0.0
+            w2 = np.float64(h2[q]) if _outside_core(c2[q], k2[q], pth, full32) <= angle \
+                else 0.0
+            w = max(w1, w2)
+            if w < level or w <= best:
+                continue
+            mx = (x0 + (col + 0.5) * cs) + np.float64(cs32 * ox[q])
+            my = yc + np.float64(cs32 * oy[q])
+            if math.hypot(mx - px, my - py) <= radius:
+                best = w
+    return best / hmax
 
 
 def _tracked_best(grid: PossibilityGrid, prior: np.ndarray, radius: float, angle: float,

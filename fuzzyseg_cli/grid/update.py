@@ -27,6 +27,7 @@ from numba import njit
 
 from ..config import GridConfig
 from .belief import FULL, PossibilityGrid, insert2, trap_intersect, trap_union, widen_live, wrap
+from .estimate import tracked_share
 from .observe import SensorModel
 
 
@@ -244,6 +245,112 @@ def _update(h, c, k, s, b, cells, oh, oc, ok, os_, low, f, h_floor, b_floor, con
     return m, True
 
 
+APPLIED, OUTLIER, OFF_TRACK = 0, 1, 2  # what became of an observation offered to the gate
+
+
+@njit(cache=True)
+def _gated_update(h, c, k, s, h2, c2, k2, s2, b, ox, oy, cells, oh, oc, ok, os_, oh2, oc2,
+                  ok2, os2, low, f, h_floor, b_floor, conflict, gate, cols, r0, r1, c0, c1,
+                  kmin, smin, two, track, x0, y0, cs, px, py, pth, radius, angle,
+                  track_level, track_gate, share):  # noqa: ANN001, ANN202
+    """One observation through the tracking gate (docs/method.md §5.7), on the flat belief
+    arrays: the product update (``_update2``, or ``_update`` for the paper's belief,
+    ``two`` False) and, with ``track``, the tracked hypothesis' share of the peak
+    (:func:`~fuzzyseg_cli.grid.estimate.tracked_share`, prior ``(px, py, pth)`` [m, m,
+    rad] in ``map``) before and after; an update that brings it below ``track_gate`` times
+    the share before is undone (the window's cells, the observed cells and every bias
+    written back). ``share`` [-]: the share before when the caller knows it, else < 0.
+
+    Returns ``(outcome, m, share)``: ``APPLIED``, ``OUTLIER`` (the outlier gate left it
+    out) or ``OFF_TRACK`` (undone); ``m`` the product's peak before normalisation; the
+    share now (< 0: none, without ``track`` or when an applied update was not gated)."""
+    before = -1.0
+    saved = False
+    nr, nc = max(r1 - r0, 0), max(c1 - c0, 0)
+    win = np.empty((8, 0), np.float32)
+    at = np.empty((8, 0), np.float32)
+    bias = np.empty(0, np.float32)
+    arrays = (h, c, k, s, h2, c2, k2, s2)
+    if track:
+        before = share if share >= 0.0 else tracked_share(
+            h, c, k, h2, c2, k2, ox, oy, cols, x0, y0, cs, px, py, pth, radius, angle,
+            track_level, r0, r1, c0, c1)
+        if before > 0.0:  # what the update may write: the window, the cells, every bias
+            saved = True
+            win = np.empty((8, nr * nc), np.float32)
+            at = np.empty((8, len(cells)), np.float32)
+            for a in range(8):
+                arr = arrays[a]
+                for r in range(nr):
+                    for q in range(nc):
+                        win[a, r * nc + q] = arr[(r0 + r) * cols + c0 + q]
+                for i in range(len(cells)):
+                    at[a, i] = arr[cells[i]]
+            bias = b.copy()
+    if two:
+        m, applied = _update2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2,
+                              oc2, ok2, os2, low, f, h_floor, b_floor, conflict, gate, cols,
+                              r0, r1, c0, c1, kmin, smin)
+    else:
+        m, applied = _update(h, c, k, s, b, cells, oh, oc, ok, os_, low, f, h_floor,
+                             b_floor, conflict, gate, cols, r0, r1, c0, c1, kmin, smin)
+    if not applied:
+        return OUTLIER, m, before
+    if not saved:
+        return APPLIED, m, -1.0
+    after = tracked_share(h, c, k, h2, c2, k2, ox, oy, cols, x0, y0, cs, px, py, pth,
+                          radius, angle, track_level, r0, r1, c0, c1)
+    if after < track_gate * before:
+        for a in range(8):
+            arr = arrays[a]
+            for r in range(nr):
+                for q in range(nc):
+                    arr[(r0 + r) * cols + c0 + q] = win[a, r * nc + q]
+            for i in range(len(cells)):
+                arr[cells[i]] = at[a, i]
+        b[:] = bias
+        return OFF_TRACK, m, before
+    return APPLIED, m, after
+
+
+def gated_update(grid: PossibilityGrid, model: SensorModel, config: GridConfig,
+                 window: tuple[int, int, int, int], gate: bool,
+                 prior: np.ndarray | None = None, angle_deg: float = 0.0,
+                 extra_radius: float = 0.0, share: float | None = None
+                 ) -> tuple[int, float | None]:
+    """:func:`update` of one observation through the tracking gate, in one compiled call
+    (``_gated_update``): with a ``prior`` (3,) (x [m], y [m], θ [rad] in ``map``), the
+    update is undone when it lowers the prior's hypothesis (heading within ``angle_deg``
+    [deg], position within ``track_radius + extra_radius`` [m]) below ``track_gate`` of its
+    share of the peak before (``share``, when the caller knows it). Returns the outcome
+    (``APPLIED``, ``OUTLIER``, ``OFF_TRACK``) and that share now (None without a prior, or
+    when an applied update was not gated)."""
+    rows, cols = grid.shape
+    r0, r1, c0, c1 = window
+    track = prior is not None
+    px, py, pth = (float(prior[0]), float(prior[1]), float(prior[2])) if track else (
+        0.0, 0.0, 0.0)
+    two = config.belief != "paper"
+    outcome, m, now = _gated_update(
+        grid.height.reshape(-1), grid.heading.reshape(-1), grid.core.reshape(-1),
+        grid.support.reshape(-1), grid.height2.reshape(-1), grid.heading2.reshape(-1),
+        grid.core2.reshape(-1), grid.support2.reshape(-1), grid.bias.reshape(-1),
+        grid.offset_x.reshape(-1), grid.offset_y.reshape(-1), model.cells, model.height,
+        model.heading, model.core, model.support, model.height2, model.heading2,
+        model.core2, model.support2, model.low, float(model.floor),
+        float(config.height_floor), float(config.bias_floor), float(config.conflict_to_bias),
+        float(config.outlier_gate) if gate else 0.0, cols, r0, r1, c0, c1,
+        math.radians(config.heading_core_min_deg),
+        math.radians(config.heading_support_min_deg), two, track, float(grid.origin[0]),
+        float(grid.origin[1]), float(grid.cell_size), px, py, pth,
+        config.track_radius + extra_radius, math.radians(angle_deg),
+        float(config.track_level), float(config.track_gate),
+        -1.0 if share is None else float(share))
+    if outcome == APPLIED:  # an undone update wrote nothing (live, unfull as they were)
+        _note_written(grid, model.cells, cols, window, True, _lifted(m, config))
+    return int(outcome), (None if now < 0.0 else float(now))
+
+
 def update(grid: PossibilityGrid, model: SensorModel, config: GridConfig,
            window: tuple[int, int, int, int] | None = None, gate: bool = True
            ) -> tuple[float, bool]:
@@ -296,17 +403,24 @@ def _note_written(grid: PossibilityGrid, cells: np.ndarray, cols: int,
         return
     from .predict import _union
 
-    rect = (0, 0, 0, 0)  # the observed cells: the only ones whose heading sets change
-    if len(cells):
-        rr = cells // cols
-        rect = (int(rr.min()), int(rr.max()) + 1, int((cells % cols).min()),
-                int((cells % cols).max()) + 1)
+    # the observed cells: the only ones whose heading sets change
+    rect = _cells_rect(cells, cols) if len(cells) else (0, 0, 0, 0)
     if grid.unfull is not None:
         grid.unfull = _union(grid.unfull, rect)
     rect = _union(window, rect)
     if lifted:  # the conflict raised the bias of every cell
         grid.live = None
     widen_live(grid, rect)
+
+
+@njit(cache=True)
+def _cells_rect(cells, cols):  # noqa: ANN001, ANN202
+    """The bounding rectangle (r0, r1, c0, c1), half-open, of flat cell indices (≥ 1)."""
+    r0, r1, c0, c1 = cells[0] // cols, cells[0] // cols, cells[0] % cols, cells[0] % cols
+    for i in range(1, len(cells)):
+        r, q = cells[i] // cols, cells[i] % cols
+        r0, r1, c0, c1 = min(r0, r), max(r1, r), min(c0, q), max(c1, q)
+    return int(r0), int(r1) + 1, int(c0), int(c1) + 1
 
 
 def _lifted(m: float, config: GridConfig) -> bool:

@@ -9,12 +9,58 @@ import numpy as np
 
 from fuzzyseg_cli.config import GridConfig
 from fuzzyseg_cli.grid.belief import PossibilityGrid
-from fuzzyseg_cli.grid.estimate import tracked_height
+from fuzzyseg_cli.grid.estimate import tracked_height, tracked_share_compiled
 from fuzzyseg_cli.grid.observe import Observer
-from fuzzyseg_cli.grid.update import update
+from fuzzyseg_cli.grid.update import APPLIED, OFF_TRACK, OUTLIER, gated_update, update
 from fuzzyseg_cli.linemap import LineMap
-from fuzzyseg_cli.localize import _restore_cells, _save_cells
 from fuzzyseg_cli.records import FuzzySegments, Sensor
+
+_CELL_ARRAYS = ("height", "heading", "core", "support", "height2", "heading2", "core2",
+                "support2")
+_ALL_ARRAYS = (*_CELL_ARRAYS, "bias", "offset_x", "offset_y")
+
+
+def _save_cells(grid: PossibilityGrid, window: tuple[int, int, int, int], cells: np.ndarray
+                ) -> tuple:
+    """The step-by-step reference of the gate's undo: the window's cell values, those of
+    ``cells``, every bias, ``live`` and ``unfull``."""
+    r0, r1, c0, c1 = window
+    arrays = [getattr(grid, n) for n in _CELL_ARRAYS]
+    return (window, cells, [a[r0:r1, c0:c1].copy() for a in arrays],
+            [a.reshape(-1)[cells] for a in arrays], grid.bias.copy(), grid.live, grid.unfull)
+
+
+def _restore_cells(grid: PossibilityGrid, saved: tuple) -> None:
+    (r0, r1, c0, c1), cells, win, at, bias, grid.live, grid.unfull = saved
+    for name, w, v in zip(_CELL_ARRAYS, win, at, strict=True):
+        a = getattr(grid, name)
+        a[r0:r1, c0:c1] = w
+        a.reshape(-1)[cells] = v
+    grid.bias[...] = bias
+
+
+def _offer_stepwise(grid: PossibilityGrid, model, cfg: GridConfig,  # noqa: ANN001
+                    window: tuple[int, int, int, int], gate: bool, prior: np.ndarray | None,
+                    angle_deg: float, extra_radius: float, share: float | None
+                    ) -> tuple[int, float | None]:
+    """The tracking gate as the loop ran it step by step before ``gated_update``: the numpy
+    ``tracked_height``, the saved cells, ``update`` and the undo."""
+    saved, before = None, None
+    if prior is not None:
+        before = share if share is not None else tracked_height(
+            grid, cfg, prior, window, angle_deg, extra_radius)
+        if before > 0.0:
+            saved = _save_cells(grid, window, model.cells)
+    _, applied = update(grid, model, cfg, window, gate=gate)
+    if not applied:
+        return OUTLIER, before
+    if saved is None:
+        return APPLIED, None
+    after = tracked_height(grid, cfg, prior, window, angle_deg, extra_radius)
+    if after < cfg.track_gate * before:
+        _restore_cells(grid, saved)
+        return OFF_TRACK, before
+    return APPLIED, after
 
 BOX = LineMap(np.array([[0, 0], [6, 0], [6, 4], [0, 4]], float),
               np.array([[6, 0], [6, 4], [0, 4], [0, 0]], float), np.array(["wall"] * 4))
@@ -71,6 +117,18 @@ def test_an_update_is_undone_exactly() -> None:
                  "support2", "bias"):
         assert np.array_equal(getattr(g, name), getattr(before, name)), name
     assert g.live == live and g.unfull == unfull
+    # the compiled gate: a prior on a second hypothesis the wall contradicts (at (1.05,
+    # 1.05) facing +y no wall is 1.5 m ahead) undoes the update, every array as it was
+    _blob(g, 1.05, 1.05, math.pi / 2, 0.9)
+    before = g.copy()
+    live, unfull = g.live, g.unfull
+    model = ob.model(seg, 0)
+    outcome, share = gated_update(g, model, cfg, _whole(g), True,
+                                  np.array([1.05, 1.05, math.pi / 2]), 30.0)
+    assert outcome == OFF_TRACK and abs(share - 0.9) < 1e-6
+    for name in _ALL_ARRAYS:
+        assert np.array_equal(getattr(g, name), getattr(before, name)), name
+    assert g.live == live and g.unfull == unfull
 
 
 def test_the_gate_reads_the_same_height_as_tracking() -> None:
@@ -95,3 +153,84 @@ def test_the_gate_reads_the_same_height_as_tracking() -> None:
         full = _tracked(g, prior, 0.5, math.radians(30), level, cfg.peak_threshold)
         assert _tracked_best(g, prior, 0.5, math.radians(30), level) == (
             0.0 if full is None else full[3])
+
+
+def _random_belief(g: PossibilityGrid, rng: np.random.Generator) -> None:
+    shape = g.shape
+    g.height[:] = (rng.random(shape) ** 3).astype(np.float32)
+    g.height2[:] = (g.height * rng.random(shape) * (rng.random(shape) < 0.3)).astype(np.float32)
+    for name in ("heading", "heading2"):
+        getattr(g, name)[:] = rng.uniform(-math.pi, math.pi, shape).astype(np.float32)
+    for core, support in (("core", "support"), ("core2", "support2")):
+        k = rng.uniform(0.0, 0.8, shape).astype(np.float32)
+        k[rng.random(shape) < 0.1] = np.float32(math.pi)
+        getattr(g, core)[:] = k
+        getattr(g, support)[:] = np.minimum(k + rng.uniform(0.0, 0.5, shape), math.pi
+                                            ).astype(np.float32)
+    g.bias[:] = (rng.random(shape) * 0.01).astype(np.float32)
+    g.offset_x[:] = rng.uniform(-0.5, 0.5, shape).astype(np.float32)
+    g.offset_y[:] = rng.uniform(-0.5, 0.5, shape).astype(np.float32)
+    g.live, g.unfull = None, None
+
+
+def test_the_compiled_share_is_tracked_height() -> None:
+    cfg = GridConfig()
+    rng = np.random.default_rng(7)
+    g = PossibilityGrid.ignorance(BOX, cfg)
+    rows, cols = g.shape
+    for _ in range(40):
+        _random_belief(g, rng)
+        prior = np.array([rng.uniform(-0.5, 6.5), rng.uniform(-0.5, 4.5), rng.uniform(-4, 4)])
+        r0, c0 = int(rng.integers(0, rows)), int(rng.integers(0, cols))
+        window = (r0, int(rng.integers(r0, rows + 1)), c0, int(rng.integers(c0, cols + 1)))
+        angle, extra = float(rng.choice([30.0, 120.0])), float(rng.choice([0.0, 0.7]))
+        assert tracked_share_compiled(g, cfg, prior, window, angle, extra) == tracked_height(
+            g, cfg, prior, window, angle, extra)
+
+
+def test_the_gated_update_is_the_step_by_step_gate() -> None:
+    # one compiled call (update, tracked share before and after, undo) against the loop's
+    # former steps, on random beliefs, observations, windows, priors and known shares
+    rng = np.random.default_rng(11)
+    outcomes = set()
+    for belief in ("hypotheses", "paper"):
+        cfg = GridConfig(belief=belief)
+        g = PossibilityGrid.ignorance(BOX, cfg)
+        ob = Observer(g, BOX, cfg)
+        rows, cols = g.shape
+        for _ in range(60):
+            _random_belief(g, rng)
+            if belief == "paper":
+                g.height2[:] = 0.0
+            rho, theta = rng.uniform(0.3, 5.0), rng.uniform(-math.pi, math.pi)
+            n, t = np.array([math.cos(theta), math.sin(theta)]), np.array(
+                [-math.sin(theta), math.cos(theta)])
+            half = rng.uniform(0.1, 1.5)
+            w = rng.uniform(0.01, 0.1)
+            seg = FuzzySegments(np.array([rho]), np.array([theta]),
+                                np.array([[-2 * w, -w, w, 2 * w]]),
+                                np.array([[-0.04, -0.02, 0.02, 0.04]]),
+                                (rho * n - half * t)[None], (rho * n + half * t)[None],
+                                np.array([50]), np.array([rng.choice([Sensor.LASER, Sensor.SONAR])],
+                                                         np.int8), np.array([0]))
+            r0, c0 = int(rng.integers(0, rows // 2)), int(rng.integers(0, cols // 2))
+            window = (r0, int(rng.integers(r0 + 1, rows + 1)), c0,
+                      int(rng.integers(c0 + 1, cols + 1)))
+            if rng.random() < 0.3:
+                window = (0, rows, 0, cols)
+            model = ob.model(seg, 0, window, g)
+            prior = None if rng.random() < 0.2 else np.array(
+                [rng.uniform(0, 6), rng.uniform(0, 4), rng.uniform(-3, 3)])
+            share = None if rng.random() < 0.6 else float(rng.uniform(0.0, 1.0))
+            gate = bool(rng.random() < 0.8)
+            angle, extra = float(rng.choice([30.0, 120.0])), float(rng.choice([0.0, 0.5]))
+            ref = g.copy()
+            ref.live, ref.unfull = g.live, g.unfull
+            want = _offer_stepwise(ref, model, cfg, window, gate, prior, angle, extra, share)
+            got = gated_update(g, model, cfg, window, gate, prior, angle, extra, share)
+            assert got == want
+            outcomes.add(got[0])
+            for name in _ALL_ARRAYS:
+                assert np.array_equal(getattr(g, name), getattr(ref, name)), name
+            assert g.live == ref.live and g.unfull == ref.unfull
+    assert outcomes == {APPLIED, OUTLIER, OFF_TRACK}
