@@ -40,10 +40,10 @@ from .errors import FuzzysegError
 from .geometry import compose, relative, wrap_angle
 from .grid.belief import PossibilityGrid, active_window
 from .grid.estimate import Estimate, estimate
-from .grid.observe import Observer
+from .grid.observe import ObservedRows, Observer
 from .grid.predict import predict
 from .grid.refine import match_segments, refine_pose
-from .grid.update import APPLIED, OFF_TRACK, OUTLIER, gated_update, moved_enough
+from .grid.update import APPLIED, OFF_TRACK, OUTLIER, moved_enough, observe_gated
 from .linemap import LineMap
 from .records import (
     BeliefSnapshot,
@@ -381,10 +381,11 @@ class Localizer:
         if gcfg.strongest_first:
             obs = obs.select(np.argsort(-obs.k, kind="stable"))
         prior = self._track_prior(odom_pose)
+        rows = self.observer.prepare(obs)  # the sensor model's terms, once per cycle
         rejected, off_track = [], []
         share = None  # the tracked hypothesis' share of the peak, once known
         for j in range(len(obs)):
-            result, share = self._offer(obs, j, prior, gcfg.track_angle_deg, share=share)
+            result, share = self._offer(rows, j, prior, gcfg.track_angle_deg, share=share)
             applied = result == _APPLIED
             self.outliers += not applied
             self._recent.append(not applied)
@@ -409,7 +410,7 @@ class Localizer:
             first = len(self._recent) - len(obs)
             share = None
             for j in rejected:
-                result, share = self._offer(obs, j, prior, angle, step, share)
+                result, share = self._offer(rows, j, prior, angle, step, share)
                 if result == _APPLIED:
                     n_applied += 1
                     self.outliers -= 1
@@ -430,24 +431,24 @@ class Localizer:
             return None
         return compose(self._estimate.pose, relative(self._ref, odom_pose))
 
-    def _offer(self, obs: FuzzySegments, j: int, prior: np.ndarray | None,
+    def _offer(self, rows: ObservedRows, j: int, prior: np.ndarray | None,
                angle_deg: float, extra_radius: float = 0.0, share: float | None = None
                ) -> tuple[int, float | None]:
-        """Apply observation ``j`` of ``obs`` (the outlier gate against the whole belief);
-        with a ``prior``, undo it when it lowers the prior's hypothesis (heading within
-        ``angle_deg``, position within ``track_radius + extra_radius`` [m]) below
-        ``track_gate`` of its share of the peak before (``share``, when the caller knows it
-        from the previous offer). Returns ``_APPLIED``, ``_OUTLIER`` (the whole belief rejects
-        it) or ``_OFF_TRACK`` (undone: it contradicts the tracked pose), and that share now
-        (None without a gate)."""
+        """Apply observation ``j`` of ``rows`` (:meth:`Observer.prepare`) through the
+        outlier gate against the whole belief; with a ``prior``, undo it when it lowers the
+        prior's hypothesis (heading within ``angle_deg``, position within ``track_radius +
+        extra_radius`` [m]) below ``track_gate`` of its share of the peak before (``share``,
+        when the caller knows it from the previous offer). Returns ``_APPLIED``,
+        ``_OUTLIER`` (the whole belief rejects it) or ``_OFF_TRACK`` (undone: it contradicts
+        the tracked pose), and that share now (None without a gate)."""
         gcfg = self.config.grid
         window = self._window()
-        model = self.observer.model(obs, j, window, self.grid)
         gate = sum(self._recent) < gcfg.lost_after
         tracked = prior is not None and gate and gcfg.track_gate > 0.0
-        # the update, the tracked share before and after, and the undo: one compiled call
-        return gated_update(self.grid, model, gcfg, window, gate, prior if tracked else None,
-                            angle_deg, extra_radius, share)
+        # the sensor model, the update, the tracked share before and after and the undo:
+        # one compiled call
+        return observe_gated(self.observer, rows, j, self.grid, gcfg, window, gate,
+                             prior if tracked else None, angle_deg, extra_radius, share)
 
     def run(self, log: Log, sensors: tuple[str, ...],
             progress: Callable[[int, int], None] | None = None) -> LocalizationRun:

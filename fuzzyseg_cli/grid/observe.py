@@ -176,6 +176,24 @@ class SensorModel:
             self.support2 = np.zeros(n, np.float32)
 
 
+@dataclass
+class ObservedRows:
+    """Per observed segment (``base_link``), the sensor model's inputs: ``rho`` [m],
+    ``theta`` [rad], ``t_rho`` (n, 4) [m] (tρ floored, centred), heading core ``k_th`` and
+    support ``s_th`` half-widths [rad], end points ``ends`` (n, 2, 2) [m], extent ``margin``
+    [m], ``floor`` [-] of S(·|r), ``sonar`` (bool: the sonar band index, else the laser's)."""
+
+    rho: np.ndarray
+    theta: np.ndarray
+    t_rho: np.ndarray
+    k_th: np.ndarray
+    s_th: np.ndarray
+    ends: np.ndarray
+    margin: np.ndarray
+    floor: np.ndarray
+    sonar: np.ndarray
+
+
 @njit(cache=True)
 def _bin_rays(nbins: int) -> tuple[float, np.ndarray, np.ndarray]:
     """The bin width [rad] and the unit vectors (cos, sin) of the ``nbins`` bin rays, bin
@@ -1003,8 +1021,6 @@ class Observer:
         n_seg = len(line_map.starts)
         self._memo = np.zeros((n_seg, 16))
         self._marks = np.zeros((2, n_seg), np.int32)
-        self._tr = np.zeros(4)
-        self._ends = np.zeros((2, 2))
         self._geom = (float(self.origin[0]), float(self.origin[1]), float(self.cell_size),
                       int(self.shape[1]))
 
@@ -1019,44 +1035,66 @@ class Observer:
             self._band_arrays[kind] = self._bands[kind].arrays()
         return self._bands[kind]
 
+    def prepare(self, segs: FuzzySegments) -> ObservedRows:
+        """The sensor model's terms of every row of ``segs`` (``base_link``), for
+        :meth:`kernel_args`: computed once per cycle, the same digits as row by row."""
+        cfg = self.config
+        n = len(segs)
+        t = np.asarray(segs.t_rho, dtype=float).reshape(n, 4)
+        tt = np.asarray(segs.t_theta, dtype=float).reshape(n, 4)
+        v1 = np.maximum(0.5 * (t[:, 2] - t[:, 1]), cfg.rho_core_min)
+        v0 = np.maximum(np.maximum(0.5 * (t[:, 3] - t[:, 0]), cfg.rho_support_min), v1)
+        k_th = 0.5 * (tt[:, 2] - tt[:, 1]) + math.radians(cfg.heading_core_map_deg)
+        s_th = np.maximum(0.5 * (tt[:, 3] - tt[:, 0]) + math.radians(cfg.heading_support_map_deg),
+                          k_th)
+        sonar = np.asarray(segs.source) == Sensor.SONAR
+        extra = math.radians(cfg.sonar_heading_extra_deg)  # a sonar line's orientation is
+        k_th = np.where(sonar, k_th + extra, k_th)  # its weakest part
+        s_th = np.where(sonar, s_th + extra, s_th)
+        ends = np.empty((n, 2, 2))
+        ends[:, 0] = segs.start
+        ends[:, 1] = segs.end
+        # as FuzzySegments.lengths computes it (np.linalg.norm: the same digits)
+        dx, dy = ends[:, 1, 0] - ends[:, 0, 0], ends[:, 1, 1] - ends[:, 0, 1]
+        length = np.sqrt(dx * dx + dy * dy)
+        if cfg.obs_full_length <= 0.0:
+            floor = np.full(n, float(cfg.obs_floor))
+        else:
+            share = np.minimum(1.0, np.maximum(0.0, length / cfg.obs_full_length))
+            floor = 1.0 - (1.0 - cfg.obs_floor) * share
+        return ObservedRows(np.asarray(segs.rho, dtype=float), np.asarray(segs.theta, dtype=float),
+                            np.ascontiguousarray(np.stack([-v0, -v1, v1, v0], axis=1)), k_th,
+                            s_th, ends, cfg.extent_margin + cfg.extent_margin_rel * length,
+                            floor, sonar)
+
+    def kernel_args(self, rows: ObservedRows, i: int,
+                    window: tuple[int, int, int, int] | None = None,
+                    grid: PossibilityGrid | None = None) -> tuple[tuple, float]:
+        """``_sensor_model``'s arguments for row ``i`` of ``rows`` (:meth:`prepare`) in
+        ``window`` (default the whole grid; with ``grid``, from each cell's mass position),
+        and the row's floor."""
+        r0, r1, c0, c1 = window if window is not None else (0, self.shape[0], 0, self.shape[1])
+        if grid is not None:
+            off_x, off_y = grid.offset_x.reshape(-1), grid.offset_y.reshape(-1)
+        else:
+            off_x = off_y = self._zero_offsets
+        kind = "sonar" if rows.sonar[i] else "laser"
+        if kind not in self._band_arrays:
+            self.band(kind)
+        obs = (float(rows.rho[i]), float(rows.theta[i]), rows.t_rho[i], float(rows.k_th[i]),
+               float(rows.s_th[i]), rows.ends[i], float(rows.margin[i]))
+        return ((self._band_arrays[kind], self._geom, obs, (int(r0), int(r1), int(c0), int(c1)),
+                 (off_x, off_y, float(self.config.cell_spread)),
+                 (self._scratch, self._touched, self._memo, self._marks), self._two),
+                float(rows.floor[i]))
+
     def model(self, segs: FuzzySegments, i: int,
               window: tuple[int, int, int, int] | None = None,
               grid: PossibilityGrid | None = None) -> SensorModel:
         """S(·|r) of row ``i`` of ``segs`` (frame ``base_link``), evaluated in ``window``
         (rows r0..r1-1, cols c0..c1-1; default the whole grid). With ``grid``, distances
         are taken from each cell's mass position (its sub-cell offset) instead of its centre."""
-        r0, r1, c0, c1 = window if window is not None else (0, self.shape[0], 0, self.shape[1])
-        if grid is not None:
-            off_x, off_y = grid.offset_x.reshape(-1), grid.offset_y.reshape(-1)
-        else:
-            off_x = off_y = self._zero_offsets
-        cfg = self.config
-        sonar = int(segs.source[i]) == Sensor.SONAR
-        kind = "sonar" if sonar else "laser"
-        if kind not in self._band_arrays:
-            self.band(kind)
-        t = segs.t_rho[i].tolist()
-        v1 = max(0.5 * (t[2] - t[1]), cfg.rho_core_min)
-        v0 = max(0.5 * (t[3] - t[0]), cfg.rho_support_min, v1)
-        tr = self._tr  # reused: the kernel keeps nothing
-        tr[0], tr[1], tr[2], tr[3] = -v0, -v1, v1, v0
-        tt = segs.t_theta[i].tolist()
-        k_th = 0.5 * (tt[2] - tt[1]) + math.radians(cfg.heading_core_map_deg)
-        s_th = max(0.5 * (tt[3] - tt[0]) + math.radians(cfg.heading_support_map_deg), k_th)
-        if sonar:  # a sonar line's orientation is its weakest part
-            k_th += math.radians(cfg.sonar_heading_extra_deg)
-            s_th += math.radians(cfg.sonar_heading_extra_deg)
-        ends_b = self._ends
-        ends_b[0] = segs.start[i]
-        ends_b[1] = segs.end[i]
-        # as FuzzySegments.lengths computes it (np.linalg.norm: the same digits), this row only
-        dx, dy = ends_b[1, 0] - ends_b[0, 0], ends_b[1, 1] - ends_b[0, 1]
-        length = math.sqrt(dx * dx + dy * dy)
-        obs = (float(segs.rho[i]), float(segs.theta[i]), tr, float(k_th), float(s_th), ends_b,
-               float(cfg.extent_margin + cfg.extent_margin_rel * length))
-        cells, o = _sensor_model(
-            self._band_arrays[kind], self._geom, obs, (int(r0), int(r1), int(c0), int(c1)),
-            (off_x, off_y, float(cfg.cell_spread)),
-            (self._scratch, self._touched, self._memo, self._marks), self._two)
-        return SensorModel(cells, o[0], o[1], o[2], o[3], o[4], observation_floor(length, cfg),
-                           o[5], o[6], o[7], o[8])
+        args, floor = self.kernel_args(self.prepare(segs.select(np.array([i]))), 0, window,
+                                       grid)
+        cells, o = _sensor_model(*args)
+        return SensorModel(cells, o[0], o[1], o[2], o[3], o[4], floor, o[5], o[6], o[7], o[8])

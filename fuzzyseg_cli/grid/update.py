@@ -28,7 +28,7 @@ from numba import njit
 from ..config import GridConfig
 from .belief import FULL, PossibilityGrid, insert2, trap_intersect, trap_union, widen_live, wrap
 from .estimate import tracked_share
-from .observe import SensorModel
+from .observe import ObservedRows, Observer, SensorModel, _sensor_model
 
 
 @njit(cache=True)
@@ -313,6 +313,62 @@ def _gated_update(h, c, k, s, h2, c2, k2, s2, b, ox, oy, cells, oh, oc, ok, os_,
     return APPLIED, m, after
 
 
+@njit(cache=True)
+def _observe_gated(model_args, grid, floor, params, track):  # noqa: ANN001, ANN202
+    """Observe, gate and update in one call: the sensor model of one observation
+    (``_sensor_model(*model_args)``, :meth:`~fuzzyseg_cli.grid.observe.Observer.kernel_args`)
+    through :func:`_gated_update`. ``grid`` the flat belief arrays (h, c, k, s, h2, c2, k2,
+    s2, b, offset x, offset y), ``floor`` [-] the observation's floor, ``params`` (height
+    floor, bias floor, conflict to bias, outlier gate, cols, heading core and support
+    minima [rad], two hypotheses), ``track`` (gated, x0, y0, cell size [m], prior x, y [m],
+    θ [rad], radius [m], angle [rad], track level, track gate, the share before or < 0).
+    Returns ``(outcome, m, share, rect)``, ``rect`` (r0, r1, c0, c1) the observed cells'
+    bounding rectangle ((0, 0, 0, 0): none)."""
+    window = model_args[3]
+    cells, o = _sensor_model(*model_args)
+    h, c, k, s, h2, c2, k2, s2, b, ox, oy = grid
+    h_floor, b_floor, conflict, gate, cols, kmin, smin, two = params
+    tracked, x0, y0, cs, px, py, pth, radius, angle, level, track_gate, share = track
+    outcome, m, now = _gated_update(
+        h, c, k, s, h2, c2, k2, s2, b, ox, oy, cells, o[0], o[1], o[2], o[3], o[5], o[6],
+        o[7], o[8], o[4], floor, h_floor, b_floor, conflict, gate, cols, window[0],
+        window[1], window[2], window[3], kmin, smin, two, tracked, x0, y0, cs, px, py, pth,
+        radius, angle, level, track_gate, share)
+    rect = _cells_rect(cells, cols) if len(cells) else (0, 0, 0, 0)
+    return outcome, m, now, rect
+
+
+def observe_gated(observer: Observer, rows: ObservedRows, i: int, grid: PossibilityGrid,
+                  config: GridConfig, window: tuple[int, int, int, int], gate: bool,
+                  prior: np.ndarray | None = None, angle_deg: float = 0.0,
+                  extra_radius: float = 0.0, share: float | None = None
+                  ) -> tuple[int, float | None]:
+    """:func:`gated_update` of row ``i`` of ``rows`` (:meth:`Observer.prepare`), its
+    sensor model evaluated in ``window`` from the cells' mass positions, in one compiled
+    call (``_observe_gated``): the same outcome and share, the same belief."""
+    model_args, floor = observer.kernel_args(rows, i, window, grid)
+    cols = grid.shape[1]
+    track = prior is not None
+    px, py, pth = (float(prior[0]), float(prior[1]), float(prior[2])) if track else (
+        0.0, 0.0, 0.0)
+    flat = (grid.height.reshape(-1), grid.heading.reshape(-1), grid.core.reshape(-1),
+            grid.support.reshape(-1), grid.height2.reshape(-1), grid.heading2.reshape(-1),
+            grid.core2.reshape(-1), grid.support2.reshape(-1), grid.bias.reshape(-1),
+            grid.offset_x.reshape(-1), grid.offset_y.reshape(-1))
+    params = (float(config.height_floor), float(config.bias_floor),
+              float(config.conflict_to_bias), float(config.outlier_gate) if gate else 0.0,
+              cols, math.radians(config.heading_core_min_deg),
+              math.radians(config.heading_support_min_deg), config.belief != "paper")
+    gating = (track, float(grid.origin[0]), float(grid.origin[1]), float(grid.cell_size), px,
+              py, pth, config.track_radius + extra_radius, math.radians(angle_deg),
+              float(config.track_level), float(config.track_gate),
+              -1.0 if share is None else float(share))
+    outcome, m, now, rect = _observe_gated(model_args, flat, floor, params, gating)
+    if outcome == APPLIED:  # an undone update wrote nothing (live, unfull as they were)
+        _note_rect(grid, rect, model_args[3], _lifted(m, config))
+    return int(outcome), (None if now < 0.0 else float(now))
+
+
 def gated_update(grid: PossibilityGrid, model: SensorModel, config: GridConfig,
                  window: tuple[int, int, int, int], gate: bool,
                  prior: np.ndarray | None = None, angle_deg: float = 0.0,
@@ -401,10 +457,15 @@ def _note_written(grid: PossibilityGrid, cells: np.ndarray, cols: int,
     window and the observed cells, and every cell's bias when the conflict raised it."""
     if not applied:
         return
+    # the observed cells: the only ones whose heading sets change
+    _note_rect(grid, _cells_rect(cells, cols) if len(cells) else (0, 0, 0, 0), window, lifted)
+
+
+def _note_rect(grid: PossibilityGrid, rect: tuple[int, int, int, int],
+               window: tuple[int, int, int, int], lifted: bool) -> None:
+    """:func:`_note_written` of an applied update whose observed cells lie in ``rect``."""
     from .predict import _union
 
-    # the observed cells: the only ones whose heading sets change
-    rect = _cells_rect(cells, cols) if len(cells) else (0, 0, 0, 0)
     if grid.unfull is not None:
         grid.unfull = _union(grid.unfull, rect)
     rect = _union(window, rect)

@@ -10,8 +10,15 @@ import numpy as np
 from fuzzyseg_cli.config import GridConfig
 from fuzzyseg_cli.grid.belief import PossibilityGrid
 from fuzzyseg_cli.grid.estimate import tracked_height, tracked_share_compiled
-from fuzzyseg_cli.grid.observe import Observer
-from fuzzyseg_cli.grid.update import APPLIED, OFF_TRACK, OUTLIER, gated_update, update
+from fuzzyseg_cli.grid.observe import Observer, observation_floor
+from fuzzyseg_cli.grid.update import (
+    APPLIED,
+    OFF_TRACK,
+    OUTLIER,
+    gated_update,
+    observe_gated,
+    update,
+)
 from fuzzyseg_cli.linemap import LineMap
 from fuzzyseg_cli.records import FuzzySegments, Sensor
 
@@ -226,11 +233,58 @@ def test_the_gated_update_is_the_step_by_step_gate() -> None:
             angle, extra = float(rng.choice([30.0, 120.0])), float(rng.choice([0.0, 0.5]))
             ref = g.copy()
             ref.live, ref.unfull = g.live, g.unfull
+            fused = g.copy()
+            fused.live, fused.unfull = g.live, g.unfull
             want = _offer_stepwise(ref, model, cfg, window, gate, prior, angle, extra, share)
             got = gated_update(g, model, cfg, window, gate, prior, angle, extra, share)
-            assert got == want
+            # the sensor model in the same compiled call (the loop's path)
+            got2 = observe_gated(ob, ob.prepare(seg), 0, fused, cfg, window, gate, prior,
+                                 angle, extra, share)
+            assert got == want and got2 == want
             outcomes.add(got[0])
             for name in _ALL_ARRAYS:
                 assert np.array_equal(getattr(g, name), getattr(ref, name)), name
+                assert np.array_equal(getattr(fused, name), getattr(ref, name)), name
             assert g.live == ref.live and g.unfull == ref.unfull
+            assert fused.live == ref.live and fused.unfull == ref.unfull
     assert outcomes == {APPLIED, OUTLIER, OFF_TRACK}
+
+
+def test_the_rows_prepared_at_once_are_the_row_by_row_terms() -> None:
+    # Observer.prepare computes every row's terms with numpy; model() of one row and the
+    # rows of a whole cycle give the same sensor model, bit for bit
+    cfg = GridConfig()
+    rng = np.random.default_rng(5)
+    g = PossibilityGrid.ignorance(BOX, cfg)
+    ob = Observer(g, BOX, cfg)
+    n = 12
+    theta = rng.uniform(-math.pi, math.pi, n)
+    rho = rng.uniform(0.3, 5.0, n)
+    nrm = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    tan = np.stack([-np.sin(theta), np.cos(theta)], axis=1)
+    half = rng.uniform(0.05, 2.0, n)[:, None]
+    w = rng.uniform(0.0, 0.1, n)[:, None]
+    segs = FuzzySegments(rho, theta, np.hstack([-2 * w, -w, w, 2 * w]),
+                         np.hstack([-2 * w, -w, w, 2 * w]) * 0.5, rho[:, None] * nrm - half * tan,
+                         rho[:, None] * nrm + half * tan, rng.integers(3, 90, n),
+                         rng.choice([Sensor.LASER, Sensor.SONAR], n).astype(np.int8),
+                         np.zeros(n, np.int64))
+    rows = ob.prepare(segs)
+    for i in range(n):  # the row-by-row arithmetic Observer.model had before prepare
+        t = segs.t_rho[i].tolist()
+        v1 = max(0.5 * (t[2] - t[1]), cfg.rho_core_min)
+        v0 = max(0.5 * (t[3] - t[0]), cfg.rho_support_min, v1)
+        tt = segs.t_theta[i].tolist()
+        k_th = 0.5 * (tt[2] - tt[1]) + math.radians(cfg.heading_core_map_deg)
+        s_th = max(0.5 * (tt[3] - tt[0]) + math.radians(cfg.heading_support_map_deg), k_th)
+        if int(segs.source[i]) == Sensor.SONAR:
+            k_th += math.radians(cfg.sonar_heading_extra_deg)
+            s_th += math.radians(cfg.sonar_heading_extra_deg)
+        dx, dy = segs.end[i, 0] - segs.start[i, 0], segs.end[i, 1] - segs.start[i, 1]
+        length = math.sqrt(dx * dx + dy * dy)
+        assert rows.t_rho[i].tolist() == [-v0, -v1, v1, v0]
+        assert (rows.k_th[i], rows.s_th[i]) == (k_th, s_th)
+        assert rows.margin[i] == cfg.extent_margin + cfg.extent_margin_rel * length
+        assert rows.floor[i] == observation_floor(length, cfg)
+        assert bool(rows.sonar[i]) == (int(segs.source[i]) == Sensor.SONAR)
+        assert rows.ends[i].tolist() == [segs.start[i].tolist(), segs.end[i].tolist()]
