@@ -419,8 +419,42 @@ def _blob(h: np.ndarray, level: float, r0: int, c0: int) -> tuple[np.ndarray, np
 
 def _max_outside(h: np.ndarray, r0: int, r1: int, c0: int, c1: int) -> float:
     """The highest h outside rows r0..r1-1 × cols c0..c1-1 (0 when there is none)."""
-    parts = (h[:r0], h[r1:], h[r0:r1, :c0], h[r0:r1, c1:])
-    return max([0.0] + [float(p.max()) for p in parts if p.size])
+    return float(_max_outside_kernel(h, r0, r1, c0, c1))
+
+
+@njit(cache=True)
+def _max_outside_kernel(h, r0, r1, c0, c1):  # noqa: ANN001, ANN202
+    """:func:`_max_outside` in one pass over the cells outside the rectangle."""
+    rows, cols = h.shape
+    m = 0.0
+    for r in range(rows):
+        inside = r0 <= r < r1
+        for q in range(cols):
+            if inside and c0 <= q < c1:
+                continue
+            if h[r, q] > m:
+                m = np.float64(h[r, q])
+    return m
+
+
+@njit(cache=True)
+def _at_least(a, thr32):  # noqa: ANN001, ANN202
+    """Rows and cols of the cells with ``a ≥ thr32`` (float32), in row-major order, as
+    ``np.nonzero(a >= thr32)``."""
+    rows, cols = a.shape
+    n = 0
+    for r in range(rows):
+        for q in range(cols):
+            if a[r, q] >= thr32:
+                n += 1
+    rr, cc = np.empty(n, np.int64), np.empty(n, np.int64)
+    i = 0
+    for r in range(rows):
+        for q in range(cols):
+            if a[r, q] >= thr32:
+                rr[i], cc[i] = r, q
+                i += 1
+    return rr, cc
 
 
 def _scan_live(grid: PossibilityGrid, thr: float) -> tuple:
@@ -487,7 +521,7 @@ def estimate(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray | None
         t0, t1, t2, t3 = (int(v) for v in scan[8:12])
         hr, hc = np.nonzero(h[t0:t1, t2:t3] >= thr)
         hr, hc = hr + t0, hc + t2
-        hr2, hc2 = np.nonzero(grid.height2 >= thr)
+        hr2, hc2 = _at_least(grid.height2, np.float32(thr))
         hh = np.concatenate([h[hr, hc], grid.height2[hr2, hc2]]).astype(float)
         k = np.concatenate([grid.core[hr, hc], grid.core2[hr2, hc2]]).astype(float)
         s = np.concatenate([grid.support[hr, hc], grid.support2[hr2, hc2]]).astype(float)
