@@ -69,13 +69,20 @@ def test_a_cycles_observations_go_in_strongest_first(office_log, monkeypatch) ->
 
     world, log = office_log
     seen: list[tuple[object, int]] = []
-    model = Observer.model
+    readings_of: dict[int, np.ndarray] = {}  # id of a cycle's prepared rows -> their k
+    prepare, kernel_args = Observer.prepare, Observer.kernel_args
 
-    def recording(self, segs, i, window=None, grid=None):  # noqa: ANN001, ANN202
-        seen.append((segs, int(segs.k[i])))  # the cycle's observations: one object
-        return model(self, segs, i, window, grid)
+    def preparing(self, segs):  # noqa: ANN001, ANN202
+        rows = prepare(self, segs)
+        readings_of[id(rows)] = np.asarray(segs.k)
+        return rows
 
-    monkeypatch.setattr(Observer, "model", recording)
+    def recording(self, rows, i, window=None, grid=None):  # noqa: ANN001, ANN202
+        seen.append((rows, int(readings_of[id(rows)][i])))  # a cycle's rows: one object
+        return kernel_args(self, rows, i, window, grid)
+
+    monkeypatch.setattr(Observer, "prepare", preparing)
+    monkeypatch.setattr(Observer, "kernel_args", recording)
     short = dataclasses.replace(log.scans, stamps_ns=log.scans.stamps_ns[:40],
                                 ranges=log.scans.ranges[:40])
     localize(dataclasses.replace(log, scans=short), world, Config(), sensors=("laser",))
