@@ -39,11 +39,11 @@ from .config import Config
 from .errors import FuzzysegError
 from .geometry import compose, relative, wrap_angle
 from .grid.belief import PossibilityGrid, active_window
-from .grid.estimate import Estimate, estimate, tracked_height
-from .grid.observe import Observer
+from .grid.estimate import Estimate, estimate
+from .grid.observe import ObservedRows, Observer
 from .grid.predict import predict
 from .grid.refine import match_segments, refine_pose
-from .grid.update import moved_enough, update
+from .grid.update import APPLIED, OFF_TRACK, OUTLIER, moved_enough, observe_gated
 from .linemap import LineMap
 from .records import (
     BeliefSnapshot,
@@ -192,29 +192,7 @@ def gap_cycles(scan_stamps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return all_stamps[order], all_index[order]
 
 
-_APPLIED, _OUTLIER, _OFF_TRACK = 0, 1, 2  # what became of an offered observation
-_CELL_ARRAYS = ("height", "heading", "core", "support", "height2", "heading2", "core2",
-                "support2")
-
-
-def _save_cells(grid: PossibilityGrid, window: tuple[int, int, int, int], cells: np.ndarray
-                ) -> tuple:
-    """What an update inside ``window`` touching ``cells`` (flat indices) may write: the
-    window's cell values, those of ``cells``, every bias, ``live`` and ``unfull``."""
-    r0, r1, c0, c1 = window
-    arrays = [getattr(grid, n) for n in _CELL_ARRAYS]
-    return (window, cells, [a[r0:r1, c0:c1].copy() for a in arrays],
-            [a.reshape(-1)[cells] for a in arrays], grid.bias.copy(), grid.live, grid.unfull)
-
-
-def _restore_cells(grid: PossibilityGrid, saved: tuple) -> None:
-    """Undo an update: ``saved`` (:func:`_save_cells`) written back."""
-    (r0, r1, c0, c1), cells, win, at, bias, grid.live, grid.unfull = saved
-    for name, w, v in zip(_CELL_ARRAYS, win, at, strict=True):
-        a = getattr(grid, name)
-        a[r0:r1, c0:c1] = w
-        a.reshape(-1)[cells] = v
-    grid.bias[...] = bias
+_APPLIED, _OUTLIER, _OFF_TRACK = APPLIED, OUTLIER, OFF_TRACK  # an offered observation's fate
 
 
 class Localizer:
@@ -245,6 +223,11 @@ class Localizer:
         self.observer = Observer(self.grid, line_map.merged(), gcfg,
                                  laser_range=laser.range_max if laser is not None else None,
                                  sonar_range=sonar.max_range if sonar is not None else None)
+        # the band index of each sensor given (built, or read from the cache) is set-up
+        # per map, like the grid: not a cost of the first cycle that needs it
+        for kind, given in (("laser", laser), ("sonar", sonar)):
+            if given is not None:
+                self.observer.band(kind)
         self.local_map = fusion.LocalMap(config.fusion)
         self.ring = sonar_ring(sonar, config.sonar) if sonar is not None else None
         self.updates = 0  # grid updates so far
@@ -398,10 +381,11 @@ class Localizer:
         if gcfg.strongest_first:
             obs = obs.select(np.argsort(-obs.k, kind="stable"))
         prior = self._track_prior(odom_pose)
+        rows = self.observer.prepare(obs)  # the sensor model's terms, once per cycle
         rejected, off_track = [], []
         share = None  # the tracked hypothesis' share of the peak, once known
         for j in range(len(obs)):
-            result, share = self._offer(obs, j, prior, gcfg.track_angle_deg, share=share)
+            result, share = self._offer(rows, j, prior, gcfg.track_angle_deg, share=share)
             applied = result == _APPLIED
             self.outliers += not applied
             self._recent.append(not applied)
@@ -426,7 +410,7 @@ class Localizer:
             first = len(self._recent) - len(obs)
             share = None
             for j in rejected:
-                result, share = self._offer(obs, j, prior, angle, step, share)
+                result, share = self._offer(rows, j, prior, angle, step, share)
                 if result == _APPLIED:
                     n_applied += 1
                     self.outliers -= 1
@@ -447,36 +431,24 @@ class Localizer:
             return None
         return compose(self._estimate.pose, relative(self._ref, odom_pose))
 
-    def _offer(self, obs: FuzzySegments, j: int, prior: np.ndarray | None,
+    def _offer(self, rows: ObservedRows, j: int, prior: np.ndarray | None,
                angle_deg: float, extra_radius: float = 0.0, share: float | None = None
                ) -> tuple[int, float | None]:
-        """Apply observation ``j`` of ``obs`` (the outlier gate against the whole belief);
-        with a ``prior``, undo it when it lowers the prior's hypothesis (heading within
-        ``angle_deg``, position within ``track_radius + extra_radius`` [m]) below
-        ``track_gate`` of its share of the peak before (``share``, when the caller knows it
-        from the previous offer). Returns ``_APPLIED``, ``_OUTLIER`` (the whole belief rejects
-        it) or ``_OFF_TRACK`` (undone: it contradicts the tracked pose), and that share now
-        (None without a gate)."""
+        """Apply observation ``j`` of ``rows`` (:meth:`Observer.prepare`) through the
+        outlier gate against the whole belief; with a ``prior``, undo it when it lowers the
+        prior's hypothesis (heading within ``angle_deg``, position within ``track_radius +
+        extra_radius`` [m]) below ``track_gate`` of its share of the peak before (``share``,
+        when the caller knows it from the previous offer). Returns ``_APPLIED``,
+        ``_OUTLIER`` (the whole belief rejects it) or ``_OFF_TRACK`` (undone: it contradicts
+        the tracked pose), and that share now (None without a gate)."""
         gcfg = self.config.grid
         window = self._window()
-        model = self.observer.model(obs, j, window, self.grid)
         gate = sum(self._recent) < gcfg.lost_after
-        saved, before = None, None
-        if prior is not None and gate and gcfg.track_gate > 0.0:
-            before = share if share is not None else tracked_height(
-                self.grid, gcfg, prior, window, angle_deg, extra_radius)
-            if before > 0.0:
-                saved = _save_cells(self.grid, window, model.cells)
-        _, applied = update(self.grid, model, gcfg, window, gate=gate)
-        if not applied:
-            return _OUTLIER, before
-        if saved is None:
-            return _APPLIED, None
-        after = tracked_height(self.grid, gcfg, prior, window, angle_deg, extra_radius)
-        if after < gcfg.track_gate * before:
-            _restore_cells(self.grid, saved)
-            return _OFF_TRACK, before
-        return _APPLIED, after
+        tracked = prior is not None and gate and gcfg.track_gate > 0.0
+        # the sensor model, the update, the tracked share before and after and the undo:
+        # one compiled call
+        return observe_gated(self.observer, rows, j, self.grid, gcfg, window, gate,
+                             prior if tracked else None, angle_deg, extra_radius, share)
 
     def run(self, log: Log, sensors: tuple[str, ...],
             progress: Callable[[int, int], None] | None = None) -> LocalizationRun:
