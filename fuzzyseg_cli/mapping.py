@@ -33,6 +33,11 @@ THIN_WALL_ANGLE = math.radians(5.0)  # rad, "parallel" for the thin-wall test
 THIN_WALL_OVERLAP = 0.8  # -, share of the shorter line that must lie beside the longer one
 MERGE_INLIERS = 0.9  # -, share of a merged group's cells within delta_max of its line
 MERGE_OUTLIER = 3.0  # -, no cell of a merged group farther than this × delta_max (a speck)
+MIN_LENGTH = 0.1  # m, traced lines shorter than this are dropped. A map_server map (3-5 cm
+#   cells) holds pillars, door frames and fixed furniture as 0.1-0.3 m pieces that the laser
+#   sees; at 0.3 m the Olin map lost them: 11.7 % of the bag's scan points lay within 10 cm of
+#   an occupied cell but not of a line (docs/real-data.md). Short observed segments are
+#   discounted by the sensor model (obs_full_length), so short map lines cost little.
 
 
 # ----------------------------------------------------------------------------- tracing
@@ -205,7 +210,7 @@ def _drop_thin_wall_twins(starts: np.ndarray, ends: np.ndarray, gap: float) -> n
 
 def occupancy_to_line_map(occupied: np.ndarray, free: np.ndarray, resolution: float,
                           origin: tuple[float, float, float] = (0.0, 0.0, 0.0), *,
-                          delta_max: float = 0.05, n_min: int = 4, min_length: float = 0.3
+                          delta_max: float = 0.05, n_min: int = 4, min_length: float = MIN_LENGTH
                           ) -> LineMap:
     """Line map (frame ``map``, metres) of the occupied/free boundaries of a grid.
 
@@ -236,7 +241,7 @@ def occupancy_to_line_map(occupied: np.ndarray, free: np.ndarray, resolution: fl
 
 # ----------------------------------------------------------------------------- loading
 def load_ros_map(yaml_path: str | os.PathLike[str], *, delta_max: float = 0.05, n_min: int = 4,
-                 min_length: float = 0.3) -> LineMap:
+                 min_length: float = MIN_LENGTH) -> LineMap:
     """Read a ROS ``map_server`` YAML and its image; return its walls as a line map.
 
     ``delta_max`` [m]: split-and-merge tolerance; ``n_min``: fewest cells per line;

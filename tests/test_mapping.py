@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from fuzzyseg_cli.errors import FuzzysegError
-from fuzzyseg_cli.mapping import load_map, load_ros_map
+from fuzzyseg_cli.mapping import MIN_LENGTH, load_map, load_ros_map
 
 
 def _datasets() -> Path:
@@ -237,12 +237,26 @@ def test_olin_map_converts_to_tilted_walls():
     if not OLIN.is_file():
         pytest.skip(f"real-robot map not found under {OLIN.parent}")
     m = load_ros_map(OLIN)
-    assert 60 <= len(m) <= 400
-    assert m.lengths.sum() > 80.0
-    assert m.lengths.min() >= 0.3
+    assert 60 <= len(m) <= 600
+    assert m.lengths.sum() > 150.0  # 132 m with 0.3 m pieces dropped: pillars lost
+    assert m.lengths.min() >= MIN_LENGTH
     # inside the image: 903 x 1706 cells of 3 cm from (-1.12, -39.4)
     x0, y0, x1, y1 = m.bounds()
     assert x0 >= -1.12 and y0 >= -39.4 and x1 <= -1.12 + 903 * 0.03 and y1 <= -39.4 + 1706 * 0.03
     ang = np.degrees(np.arctan2(*(m.ends - m.starts).T[::-1])) % 90
     off_axis = np.minimum(ang, 90 - ang) > 5
     assert off_axis.mean() > 0.5  # the building is not drawn along the image axes
+
+
+def test_a_pillar_is_traced(tmp_path):
+    """A 0.2 m square pillar in the room (4 x 4 cells of 5 cm) is a wall the laser sees: its
+    free-side faces become lines (MIN_LENGTH), not dropped as clutter."""
+    img = room_image()
+    img[118:122, 78:82] = OCC  # x 3.9-4.1 m, y 3.9-4.1 m in the image frame, inside the room
+    m = load_ros_map(write_map(tmp_path, img))
+    mid = 0.5 * (m.starts + m.ends)
+    near = np.hypot(mid[:, 0] - 4.0, mid[:, 1] - 4.0) < 0.2
+    assert near.sum() >= 2
+    assert np.all((m.lengths[near] >= MIN_LENGTH) & (m.lengths[near] < 0.3))
+    plain = load_ros_map(write_map(tmp_path, room_image(), name="plain"))
+    assert len(m) == len(plain) + near.sum()
