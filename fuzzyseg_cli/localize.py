@@ -97,6 +97,8 @@ def clip_to_range(segs: FuzzySegments, radius: float) -> FuzzySegments:
 
 
 PENDING_LENGTH_ERROR = 0.05  # -, odometric length error per metre not yet in the grid
+REST_SHARE = 0.05  # -, a robot whose odometry moved less than this share of update_min_d
+#   and update_min_a_deg since the previous cycle is at rest (nomotion update once tracking)
 
 
 def moved_estimate(est: Estimate, pending: np.ndarray) -> Estimate:
@@ -260,6 +262,8 @@ class Localizer:
         self._last_scan_ns: int | None = None  # stamp of the last cycle with a scan
         self._applied = 0  # observations the last update applied
         self._guarded = 0  # updates so far at the last _guard (did this cycle update?)
+        self._update_ns: int | None = None  # stamp of the last grid update
+        self._prev_odom: np.ndarray | None = None  # the previous cycle's odometric pose
         # (ns, m) without an applied observation after which the robot is unseen; run()
         # raises them for logs with sparse scans (corrected CARMEN logs: one per ~3 s, ~1 m)
         self.unseen_limits = (gcfg.unseen_time * 1e9, gcfg.unseen_travel)
@@ -271,7 +275,8 @@ class Localizer:
             r.sonar.into(self.ring)
         self._after_gap(r)
         pending = np.zeros(3) if self._ref is None else relative(self._ref, r.odom)
-        if self._ref is None or moved_enough(pending, gcfg):
+        nomotion = self._nomotion_due(r)  # (called every cycle: it keeps the previous odometry)
+        if self._ref is None or moved_enough(pending, gcfg) or nomotion:
             # Like AMCL, readings are processed only once the robot has moved or turned
             # enough: a standing robot adds no independent evidence, and skipping the scans
             # in between halves the work at walking speed.
@@ -290,7 +295,9 @@ class Localizer:
             pending = np.zeros(3)
             est = estimate(self.grid, gcfg, prior)
             self.updates += 1
-            if self.updates < gcfg.min_updates:  # one view of a building is not a fix yet
+            self._update_ns = r.stamp_ns
+            # one view of a building is not a fix yet, unless it leaves no rival (§5.7)
+            if self.updates < gcfg.min_updates and est.reliability < gcfg.decisive_reliability:
                 est = Estimate(est.pose, est.reliability, False, est.box_x, est.box_y,
                                est.box_theta)
             # observations that stopped fitting: not converged, whatever the blob looks like
@@ -306,6 +313,26 @@ class Localizer:
         elif r.scan is not None and not self._unseen(r):
             self._seen = (r.stamp_ns, self._seen[1])  # standing still in view: still seen
         return self._guard(r, moved_estimate(self._estimate, pending))
+
+    def _nomotion_due(self, r: Readings) -> bool:
+        """An update without enough motion (docs/method.md §5.7): until the first fix, a
+        standing robot's scan every ``nomotion_period`` [s] (AMCL's nomotion update); once
+        tracking, one scan when the robot has come to rest short of ``update_min_d`` /
+        ``update_min_a_deg`` since the last update (that update's scan was taken on the move,
+        and the pose would otherwise stay as it left it until the robot moves again)."""
+        gcfg = self.config.grid
+        prev, self._prev_odom = self._prev_odom, r.odom.copy()
+        if gcfg.nomotion_period <= 0.0 or r.scan is None or self._update_ns is None:
+            return False
+        if not self._tracking:
+            return r.stamp_ns - self._update_ns >= gcfg.nomotion_period * 1e9
+        if prev is None or self._ref is None:
+            return False
+        step, rest = relative(prev, r.odom), relative(self._ref, r.odom)
+        return (math.hypot(step[0], step[1]) < REST_SHARE * gcfg.update_min_d
+                and abs(step[2]) < REST_SHARE * math.radians(gcfg.update_min_a_deg)
+                and (math.hypot(rest[0], rest[1]) >= REST_SHARE * gcfg.update_min_d
+                     or abs(rest[2]) >= REST_SHARE * math.radians(gcfg.update_min_a_deg)))
 
     # --- faults in the data (docs/formats.md "Localization results"): gaps, NaN guards
     def _after_gap(self, r: Readings) -> None:

@@ -86,3 +86,45 @@ def test_a_cycles_observations_go_in_strongest_first(office_log, monkeypatch) ->
         cycles[-1].append(k)
     assert sum(len(v) > 1 for v in cycles) >= 5
     assert all(v == sorted(v, reverse=True) for v in cycles)
+
+
+def _standing(loc, log, odoms) -> None:  # noqa: ANN001
+    """Step ``loc`` with the log's first scan at 10 Hz, at the odometric poses ``odoms``."""
+    from fuzzyseg_cli.localize import Readings
+
+    t0, scan = int(log.scans.stamps_ns[0]), log.scans.ranges[0]
+    for i, odom in enumerate(odoms):
+        loc.step(Readings(t0 + i * 100_000_000, np.asarray(odom, float), 0.0, scan))
+
+
+def _grid_cfg(**kw) -> Config:  # noqa: ANN003
+    cfg = Config()
+    return dataclasses.replace(cfg, grid=dataclasses.replace(cfg.grid, **kw))
+
+
+def test_a_standing_robot_is_updated_every_nomotion_period_until_the_first_fix(office_log):
+    # the Olin bag stands still for 10.7 s: without these updates its first view is all
+    from fuzzyseg_cli.localize import Localizer
+
+    world, log = office_log
+    still = [log.odom.poses[0]] * 31  # 3 s standing
+    for period, updates in ((0.5, 7), (0.25, 11), (0.0, 1)):  # 0.25: every third scan
+        cfg = _grid_cfg(nomotion_period=period, min_updates=10**6, decisive_reliability=2.0)
+        loc = Localizer(world, cfg, log.scans, None)
+        _standing(loc, log, still)
+        assert loc.updates == updates
+
+
+def test_a_tracked_robot_coming_to_rest_is_updated_once(office_log):
+    # the last update was on the move; the scan at rest places the pose where it stopped
+    from fuzzyseg_cli.localize import Localizer
+
+    world, log = office_log
+    p0 = np.asarray(log.odom.poses[0], float)
+    p1 = p0 + np.array([0.03, 0.0, 0.02])  # below update_min_d and update_min_a_deg
+    for period, updates in ((0.5, 2), (0.0, 1)):
+        loc = Localizer(world, _grid_cfg(nomotion_period=period), log.scans, None)
+        _standing(loc, log, [p0])
+        loc._tracking = True  # as after a fix
+        _standing(loc, log, [p1] * 10)  # moves 3 cm, then stands: one update at rest
+        assert loc.updates == updates
