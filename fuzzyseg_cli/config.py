@@ -274,9 +274,8 @@ class GridConfig:
     nomotion_period: float = 0.25  # s, until the first fix the robot is updated at least this
     #   often, moving or not (AMCL's nomotion update), and once tracking once when it comes to
     #   rest short of update_min_d / update_min_a_deg; 0 = only after moving (the paper). The
-    #   Olin bag stands still for its first 10.7 s: converged at 16.2 s without, 0.26 s with
-    #   0.25 s, 5.18 s with 0.5 s (a repeated view sharpens the blob: docs/method.md §5.7);
-    #   range >= 0
+    #   Olin bag stands still for its first 10.7 s: converged at 16.2 s without, 6.2 s with
+    #   (min_updates reached by standing updates: docs/method.md §5.7); range >= 0
     # --- predict (blur per applied motion)
     blur_min: float = 0.01  # m, minimum position blur per predict, owed until it adds up to a
     #   cell (never sharpen by motion alone)
@@ -341,9 +340,6 @@ class GridConfig:
     reliability_threshold: float = 0.5  # -, converged needs at least this reliability
     min_updates: int = 25  # -, never converged before this many updates (~2.5 m or ~2 turns of
     #   motion): a single view of a symmetric building can single out a wrong place
-    decisive_reliability: float = 0.9  # -, ... unless the reliability reaches this: the view
-    #   leaves no rival and no bias above 1 - 0.9 of the peak (a wrong twin from one view had a
-    #   rival near the peak); > 1 = always wait for min_updates; range 0-inf, docs/method.md §5.7
     rival_distance: float = 1.0  # m, a cell this far from the peak blob is a rival hypothesis
     rival_ratio: float = 0.5  # -, converged needs every rival below this share of the peak
     blob_size: float = 1.0  # m, converged needs the peak region to fit in this square
@@ -414,7 +410,7 @@ RANGES: dict[str, tuple[str | float, float]] = {
         "conflict_to_bias", "peak_threshold", "box_threshold", "reliability_threshold",
         "rival_ratio", "cell_spread", "converged_max_outliers", "track_level", "track_gate",
         "recover_share", "standing_fit")},
-    "grid.nomotion_period": (0.0, math.inf), "grid.decisive_reliability": (0.0, math.inf),
+    "grid.nomotion_period": (0.0, math.inf),
     "grid.recover_min": (1, math.inf), "grid.recover_heading_deg": (0.0, 180.0),
     "grid.height_floor": (POSITIVE, 1.0), "grid.peak_threshold": (POSITIVE, 1.0),
 }

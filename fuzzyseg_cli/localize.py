@@ -296,8 +296,7 @@ class Localizer:
             est = estimate(self.grid, gcfg, prior)
             self.updates += 1
             self._update_ns = r.stamp_ns
-            # one view of a building is not a fix yet, unless it leaves no rival (§5.7)
-            if self.updates < gcfg.min_updates and est.reliability < gcfg.decisive_reliability:
+            if self.updates < gcfg.min_updates:  # one view of a building is not a fix yet
                 est = Estimate(est.pose, est.reliability, False, est.box_x, est.box_y,
                                est.box_theta)
             # observations that stopped fitting: not converged, whatever the blob looks like

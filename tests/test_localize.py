@@ -109,7 +109,7 @@ def test_a_standing_robot_is_updated_every_nomotion_period_until_the_first_fix(o
     world, log = office_log
     still = [log.odom.poses[0]] * 31  # 3 s standing
     for period, updates in ((0.5, 7), (0.25, 11), (0.0, 1)):  # 0.25: every third scan
-        cfg = _grid_cfg(nomotion_period=period, min_updates=10**6, decisive_reliability=2.0)
+        cfg = _grid_cfg(nomotion_period=period, min_updates=10**6)
         loc = Localizer(world, cfg, log.scans, None)
         _standing(loc, log, still)
         assert loc.updates == updates
