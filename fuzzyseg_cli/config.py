@@ -271,9 +271,9 @@ class GridConfig:
     #   a converged belief, tuned on office/lab seeds 0-2)
     update_min_d: float = 0.10  # m, apply observations only after moving this far (AMCL-like)
     update_min_a_deg: float = 5.0  # deg, ... or after turning this much
-    nomotion_period: float = 0.25  # s, until the first fix the robot is updated at least this
-    #   often, moving or not (AMCL's nomotion update), and once tracking once when it comes to
-    #   rest short of update_min_d / update_min_a_deg; 0 = only after moving (the paper). The
+    nomotion_period: float = 0.25  # s, until the first fix a robot at rest is updated this
+    #   often (AMCL's nomotion update), and once tracking once when it comes to rest short of
+    #   update_min_d / update_min_a_deg; 0 = only after moving (the paper). The
     #   Olin bag stands still for its first 10.7 s: converged at 16.2 s without, 6.2 s with
     #   (min_updates reached by standing updates: docs/method.md §5.7); range >= 0
     # --- predict (blur per applied motion)

@@ -314,24 +314,25 @@ class Localizer:
         return self._guard(r, moved_estimate(self._estimate, pending))
 
     def _nomotion_due(self, r: Readings) -> bool:
-        """An update without enough motion (docs/method.md §5.7): until the first fix, a
-        standing robot's scan every ``nomotion_period`` [s] (AMCL's nomotion update); once
-        tracking, one scan when the robot has come to rest short of ``update_min_d`` /
-        ``update_min_a_deg`` since the last update (that update's scan was taken on the move,
-        and the pose would otherwise stay as it left it until the robot moves again)."""
+        """An update without enough motion, only at rest (the odometry moved less than
+        ``REST_SHARE`` of the update thresholds since the previous cycle; docs/method.md §5.7):
+        until the first fix, a standing robot's scan every ``nomotion_period`` [s] (AMCL's
+        nomotion update); once tracking, one scan when the robot has come to rest short of
+        ``update_min_d`` / ``update_min_a_deg`` since the last update (that update's scan was
+        taken on the move, and the pose would otherwise stay as it left it)."""
         gcfg = self.config.grid
         prev, self._prev_odom = self._prev_odom, r.odom.copy()
-        if gcfg.nomotion_period <= 0.0 or r.scan is None or self._update_ns is None:
+        if (gcfg.nomotion_period <= 0.0 or r.scan is None or self._update_ns is None
+                or prev is None or self._ref is None):
+            return False
+        d, a = REST_SHARE * gcfg.update_min_d, REST_SHARE * math.radians(gcfg.update_min_a_deg)
+        step = relative(prev, r.odom)
+        if math.hypot(step[0], step[1]) >= d or abs(step[2]) >= a:  # not at rest
             return False
         if not self._tracking:
             return r.stamp_ns - self._update_ns >= gcfg.nomotion_period * 1e9
-        if prev is None or self._ref is None:
-            return False
-        step, rest = relative(prev, r.odom), relative(self._ref, r.odom)
-        return (math.hypot(step[0], step[1]) < REST_SHARE * gcfg.update_min_d
-                and abs(step[2]) < REST_SHARE * math.radians(gcfg.update_min_a_deg)
-                and (math.hypot(rest[0], rest[1]) >= REST_SHARE * gcfg.update_min_d
-                     or abs(rest[2]) >= REST_SHARE * math.radians(gcfg.update_min_a_deg)))
+        rest = relative(self._ref, r.odom)
+        return math.hypot(rest[0], rest[1]) >= d or abs(rest[2]) >= a
 
     # --- faults in the data (docs/formats.md "Localization results"): gaps, NaN guards
     def _after_gap(self, r: Readings) -> None:

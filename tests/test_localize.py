@@ -128,3 +128,20 @@ def test_a_tracked_robot_coming_to_rest_is_updated_once(office_log):
         loc._tracking = True  # as after a fix
         _standing(loc, log, [p1] * 10)  # moves 3 cm, then stands: one update at rest
         assert loc.updates == updates
+
+
+def test_a_slowly_moving_robot_gets_no_nomotion_updates(office_log):
+    # 2 cm per 10 Hz cycle is not at rest: updates only every update_min_d, as the paper
+    from fuzzyseg_cli.localize import Localizer
+
+    world, log = office_log
+    p0 = np.asarray(log.odom.poses[0], float)
+    c, s = np.cos(p0[2]), np.sin(p0[2])
+    creeping = [p0 + np.array([0.02 * i * c, 0.02 * i * s, 0.0]) for i in range(31)]
+    counts = []
+    for period in (0.25, 0.0):
+        cfg = _grid_cfg(nomotion_period=period, min_updates=10**6)
+        loc = Localizer(world, cfg, log.scans, None)
+        _standing(loc, log, creeping)
+        counts.append(loc.updates)
+    assert counts[0] == counts[1] >= 6
