@@ -271,6 +271,11 @@ class GridConfig:
     #   a converged belief, tuned on office/lab seeds 0-2)
     update_min_d: float = 0.10  # m, apply observations only after moving this far (AMCL-like)
     update_min_a_deg: float = 5.0  # deg, ... or after turning this much
+    nomotion_period: float = 0.25  # s, until the first fix a robot at rest is updated this
+    #   often (AMCL's nomotion update), and once tracking once when it comes to rest short of
+    #   update_min_d / update_min_a_deg; 0 = only after moving (the paper). The
+    #   Olin bag stands still for its first 10.7 s: converged at 16.2 s without, 6.2 s with
+    #   (min_updates reached by standing updates: docs/method.md §5.7); range >= 0
     # --- predict (blur per applied motion)
     blur_min: float = 0.01  # m, minimum position blur per predict, owed until it adds up to a
     #   cell (never sharpen by motion alone)
@@ -405,6 +410,7 @@ RANGES: dict[str, tuple[str | float, float]] = {
         "conflict_to_bias", "peak_threshold", "box_threshold", "reliability_threshold",
         "rival_ratio", "cell_spread", "converged_max_outliers", "track_level", "track_gate",
         "recover_share", "standing_fit")},
+    "grid.nomotion_period": (0.0, math.inf),
     "grid.recover_min": (1, math.inf), "grid.recover_heading_deg": (0.0, 180.0),
     "grid.height_floor": (POSITIVE, 1.0), "grid.peak_threshold": (POSITIVE, 1.0),
 }
