@@ -260,15 +260,32 @@ def tracked_share(h, c, k, h2, c2, k2, ox, oy, cols, x0, y0, cs, px, py, pth, ra
     hmax = np.float64(hmax32)
     if hmax <= 0.0:
         return 0.0
-    level = track_level * hmax
-    rows = len(h) // cols
+    b0, b1, b2, b3 = tracked_box(len(h) // cols, cols, x0, y0, cs, px, py, radius)
+    if b0 >= b1 or b2 >= b3:
+        return 0.0
+    return best_in_box(h, c, k, h2, c2, k2, 0, 0, cols, ox, oy, cols, b0, b1, b2, b3, x0, y0,
+                       cs, px, py, pth, radius, angle, track_level * hmax) / hmax
+
+
+@njit(cache=True)
+def tracked_box(rows, cols, x0, y0, cs, px, py, radius):  # noqa: ANN001, ANN202
+    """The square of cells (rows b0..b1-1, cols b2..b3-1) within ``radius`` [m] (in cells,
+    rounded up) of the prior's cell ``(px, py)`` [m] that :func:`tracked_share` reads."""
     reach = int(math.ceil(radius / cs))
     pr = int(math.floor((py - y0) / cs))
     pc = int(math.floor((px - x0) / cs))
-    b0, b1 = max(0, pr - reach), min(rows, pr + reach + 1)
-    b2, b3 = max(0, pc - reach), min(cols, pc + reach + 1)
-    if b0 >= b1 or b2 >= b3:
-        return 0.0
+    return (max(0, pr - reach), min(rows, pr + reach + 1), max(0, pc - reach),
+            min(cols, pc + reach + 1))
+
+
+@njit(cache=True)
+def best_in_box(h, c, k, h2, c2, k2, rb, cb, stride, ox, oy, cols, b0, b1, b2, b3, x0, y0,
+                cs, px, py, pth, radius, angle, level):  # noqa: ANN001, ANN202
+    """The highest height [-] of the prior-consistent hypothesis (:func:`tracked_share`) in
+    the box rows b0..b1-1, cols b2..b3-1 reaching ``level`` (0 when none): the belief
+    arrays ``h``…``k2`` hold cell (r, col) at ``(r - rb) * stride + col - cb`` (the whole
+    grid: 0, 0, cols; a copy of the box: b0, b2, its width), the offsets ``ox``, ``oy`` at
+    ``r * cols + col``."""
     full32 = np.float32(math.pi)
     cs32 = np.float32(cs)
     best = 0.0
@@ -276,8 +293,9 @@ def tracked_share(h, c, k, h2, c2, k2, ox, oy, cols, x0, y0, cs, px, py, pth, ra
         yc = y0 + (r + 0.5) * cs
         for col in range(b2, b3):
             q = r * cols + col
-            w1 = np.float64(h[q]) if _outside_core(c[q], k[q], pth, full32) <= angle else 0.0
-            w2 = np.float64(h2[q]) if _outside_core(c2[q], k2[q], pth, full32) <= angle \
+            j = (r - rb) * stride + col - cb
+            w1 = np.float64(h[j]) if _outside_core(c[j], k[j], pth, full32) <= angle else 0.0
+            w2 = np.float64(h2[j]) if _outside_core(c2[j], k2[j], pth, full32) <= angle \
                 else 0.0
             w = max(w1, w2)
             if w < level or w <= best:
@@ -286,7 +304,7 @@ def tracked_share(h, c, k, h2, c2, k2, ox, oy, cols, x0, y0, cs, px, py, pth, ra
             my = yc + np.float64(cs32 * oy[q])
             if math.hypot(mx - px, my - py) <= radius:
                 best = w
-    return best / hmax
+    return best
 
 
 def _tracked_best(grid: PossibilityGrid, prior: np.ndarray, radius: float, angle: float,

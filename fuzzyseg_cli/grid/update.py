@@ -27,7 +27,7 @@ from numba import njit
 
 from ..config import GridConfig
 from .belief import FULL, PossibilityGrid, insert2, trap_intersect, trap_union, widen_live, wrap
-from .estimate import tracked_share
+from .estimate import best_in_box, tracked_box, tracked_share
 from .observe import ObservedRows, Observer, SensorModel, _sensor_model
 
 
@@ -245,6 +245,131 @@ def _update(h, c, k, s, b, cells, oh, oc, ok, os_, low, f, h_floor, b_floor, con
     return m, True
 
 
+@njit(cache=True)
+def _dry2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2, oc2, ok2, os2, low, f,
+          cols, r0, r1, c0, c1, kmin, smin):  # noqa: ANN001, ANN202
+    """The dry pass of :func:`_update2`, writing nothing: ``(m, mark, once, prod)``, the
+    product's peak before normalisation, the window's touched cells and whether each touched
+    cell lies in the window and is touched once (:func:`_marks`), and each observed cell's
+    product (:func:`_cell_product2`, 9 values)."""
+    mark, once = _marks(cells, cols, r0, r1, c0, c1)
+    m = 0.0
+    for r in range(r0, r1):
+        for q in range(r * cols + c0, r * cols + c1):
+            if not mark[r - r0, q - r * cols - c0] and h[q] * f > m:
+                m = h[q] * f
+    prod = np.empty((len(cells), 9))
+    for i in range(len(cells)):
+        q = cells[i]
+        a = _cell_product2(h[q], c[q], k[q], s[q], h2[q], c2[q], k2[q], s2[q], b[q],
+                           oh[i], oc[i], ok[i], os_[i], oh2[i], oc2[i], ok2[i], os2[i],
+                           low[i], f, kmin, smin)
+        for j in range(9):
+            prod[i, j] = a[j]
+        if a[0] > m:
+            m = a[0]
+    return m, mark, once, prod
+
+
+@njit(cache=True)
+def _write2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2, oc2, ok2, os2, low,
+            f, h_floor, b_floor, conflict, cols, r0, r1, c0, c1, kmin, smin, m, mark, once,
+            prod):  # noqa: ANN001, ANN202
+    """The write pass of :func:`_update2` after its dry pass :func:`_dry2` (``m``, ``mark``,
+    ``once``, ``prod``) let the observation in; the same values. With ``once`` each window
+    cell is scaled (or takes its product) and normalised in one visit. Returns the peak
+    used for the normalisation (1 when ``m`` ≤ 0)."""
+    n = h.size
+    mm = m if m > 0.0 else 1.0
+    add = conflict * (1.0 - mm)
+    inv = 1.0 / mm
+    if once:
+        for r in range(r0, r1):
+            for q in range(r * cols + c0, r * cols + c1):
+                if not mark[r - r0, q - r * cols - c0]:
+                    t, t2, tb = np.float32(h[q] * f), np.float32(h2[q] * f), np.float32(b[q] * f)
+                    h[q] = max(min(t * inv, 1.0), h_floor)
+                    h2[q] = min(t2 * inv, 1.0)
+                    b[q] = max(min(max(tb * inv, add), 1.0), b_floor)
+        for i in range(len(cells)):
+            q = cells[i]
+            p = prod[i]
+            c[q], k[q], s[q], c2[q], k2[q], s2[q] = p[1], p[2], p[3], p[5], p[6], p[7]
+            t, t2, tb = np.float32(p[0]), np.float32(p[4]), np.float32(p[8])
+            h[q] = max(min(t * inv, 1.0), h_floor)
+            h2[q] = min(t2 * inv, 1.0)
+            b[q] = max(min(max(tb * inv, add), 1.0), b_floor)
+    else:
+        for r in range(r0, r1):
+            for q in range(r * cols + c0, r * cols + c1):
+                if not mark[r - r0, q - r * cols - c0]:
+                    h[q] = h[q] * f
+                    h2[q] = h2[q] * f
+                    b[q] = b[q] * f
+        for i in range(len(cells)):
+            q = cells[i]
+            a = _cell_product2(h[q], c[q], k[q], s[q], h2[q], c2[q], k2[q], s2[q], b[q],
+                               oh[i], oc[i], ok[i], os_[i], oh2[i], oc2[i], ok2[i], os2[i],
+                               low[i], f, kmin, smin)
+            h[q], c[q], k[q], s[q], h2[q], c2[q], k2[q], s2[q], b[q] = a
+        for r in range(r0, r1):
+            for q in range(r * cols + c0, r * cols + c1):
+                h[q] = max(min(h[q] * inv, 1.0), h_floor)
+                h2[q] = min(h2[q] * inv, 1.0)
+                b[q] = max(min(max(b[q] * inv, add), 1.0), b_floor)
+    if add > b_floor:
+        for q in range(n):
+            if b[q] < add:
+                b[q] = add
+    return mm
+
+
+@njit(cache=True)
+def _share_after2(h, c, k, h2, c2, k2, ox, oy, cells, f, h_floor, cols, r0, r1, c0, c1, m,
+                  mark, prod, x0, y0, cs, px, py, pth, radius, angle, track_level
+                  ):  # noqa: ANN001, ANN202
+    """The tracked share (:func:`~fuzzyseg_cli.grid.estimate.tracked_share`) the belief
+    would have after :func:`_write2` with ``once`` (every observed cell in the window,
+    touched once), computed from the dry pass without writing: the window's highest height
+    after is the normalised ``m`` (scaling, rounding to float32 and normalising keep the
+    order), and the box around the prior is filled with the values the write would store."""
+    if r0 >= r1 or c0 >= c1:
+        return 0.0
+    mm = m if m > 0.0 else 1.0
+    inv = 1.0 / mm
+    hmax32 = np.float32(max(min(np.float32(m) * inv, 1.0), h_floor))
+    hmax = np.float64(hmax32)
+    if hmax <= 0.0:
+        return 0.0
+    b0, b1, b2, b3 = tracked_box(len(h) // cols, cols, x0, y0, cs, px, py, radius)
+    if b0 >= b1 or b2 >= b3:
+        return 0.0
+    w = b3 - b2
+    nb = (b1 - b0) * w
+    hb, cb, kb = np.empty(nb, np.float32), np.empty(nb, np.float32), np.empty(nb, np.float32)
+    h2b, c2b, k2b = np.empty(nb, np.float32), np.empty(nb, np.float32), np.empty(nb, np.float32)
+    for r in range(b0, b1):
+        for col in range(b2, b3):
+            q = r * cols + col
+            j = (r - b0) * w + col - b2
+            cb[j], kb[j], c2b[j], k2b[j] = c[q], k[q], c2[q], k2[q]
+            if r0 <= r < r1 and c0 <= col < c1 and not mark[r - r0, col - c0]:
+                hb[j] = max(min(np.float32(h[q] * f) * inv, 1.0), h_floor)
+                h2b[j] = min(np.float32(h2[q] * f) * inv, 1.0)
+            else:  # outside the window (unchanged) or observed (set below)
+                hb[j], h2b[j] = h[q], h2[q]
+    for i in range(len(cells)):
+        r, col = cells[i] // cols, cells[i] % cols
+        if b0 <= r < b1 and b2 <= col < b3:
+            j = (r - b0) * w + col - b2
+            p = prod[i]
+            hb[j] = max(min(np.float32(p[0]) * inv, 1.0), h_floor)
+            h2b[j] = min(np.float32(p[4]) * inv, 1.0)
+            cb[j], kb[j], c2b[j], k2b[j] = p[1], p[2], p[5], p[6]
+    return best_in_box(hb, cb, kb, h2b, c2b, k2b, b0, b2, w, ox, oy, cols, b0, b1, b2, b3,
+                       x0, y0, cs, px, py, pth, radius, angle, track_level * hmax) / hmax
+
+
 APPLIED, OUTLIER, OFF_TRACK = 0, 1, 2  # what became of an observation offered to the gate
 
 
@@ -275,6 +400,27 @@ def _gated_update(h, c, k, s, h2, c2, k2, s2, b, ox, oy, cells, oh, oc, ok, os_,
         before = share if share >= 0.0 else tracked_share(
             h, c, k, h2, c2, k2, ox, oy, cols, x0, y0, cs, px, py, pth, radius, angle,
             track_level, r0, r1, c0, c1)
+    if two:  # dry pass first: the outcome is known before anything is written
+        m, mark, once, prod = _dry2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_,
+                                    oh2, oc2, ok2, os2, low, f, cols, r0, r1, c0, c1, kmin,
+                                    smin)
+        if m < gate:
+            return OUTLIER, m, before
+        gated = track and before > 0.0
+        after = -1.0
+        if gated and once:  # the share after, from the dry pass: nothing to save or undo
+            after = _share_after2(h, c, k, h2, c2, k2, ox, oy, cells, f, h_floor, cols, r0,
+                                  r1, c0, c1, m, mark, prod, x0, y0, cs, px, py, pth, radius,
+                                  angle, track_level)
+            if after < track_gate * before:
+                return OFF_TRACK, (m if m > 0.0 else 1.0), before
+        if not gated or once:
+            mm = _write2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2, oc2, ok2,
+                         os2, low, f, h_floor, b_floor, conflict, cols, r0, r1, c0, c1, kmin,
+                         smin, m, mark, once, prod)
+            return APPLIED, mm, after
+        # gated with an observed cell outside the window or touched twice: saved and undone
+    if track:
         if before > 0.0:  # what the update may write: the window, the cells, every bias
             saved = True
             win = np.empty((8, nr * nc), np.float32)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from fuzzyseg_cli.config import GridConfig
 from fuzzyseg_cli.grid.belief import PossibilityGrid
@@ -195,11 +196,16 @@ def test_the_compiled_share_is_tracked_height() -> None:
             g, cfg, prior, window, angle, extra)
 
 
-def test_the_gated_update_is_the_step_by_step_gate() -> None:
+@pytest.mark.parametrize("whole_model", [False, True])
+def test_the_gated_update_is_the_step_by_step_gate(whole_model: bool) -> None:
     # one compiled call (update, tracked share before and after, undo) against the loop's
-    # former steps, on random beliefs, observations, windows, priors and known shares
-    rng = np.random.default_rng(11)
+    # former steps, on random beliefs, observations, windows, priors and known shares;
+    # with whole_model the sensor model covers the whole grid, so that observed cells may
+    # lie outside the update's window (the gate then saves and undoes instead of deciding
+    # from the dry pass)
+    rng = np.random.default_rng(13 if whole_model else 11)
     outcomes = set()
+    outside = False
     for belief in ("hypotheses", "paper"):
         cfg = GridConfig(belief=belief)
         g = PossibilityGrid.ignorance(BOX, cfg)
@@ -225,7 +231,7 @@ def test_the_gated_update_is_the_step_by_step_gate() -> None:
                       int(rng.integers(c0 + 1, cols + 1)))
             if rng.random() < 0.3:
                 window = (0, rows, 0, cols)
-            model = ob.model(seg, 0, window, g)
+            model = ob.model(seg, 0, (0, rows, 0, cols) if whole_model else window, g)
             prior = None if rng.random() < 0.2 else np.array(
                 [rng.uniform(0, 6), rng.uniform(0, 4), rng.uniform(-3, 3)])
             share = None if rng.random() < 0.6 else float(rng.uniform(0.0, 1.0))
@@ -240,14 +246,23 @@ def test_the_gated_update_is_the_step_by_step_gate() -> None:
             # the sensor model in the same compiled call (the loop's path)
             got2 = observe_gated(ob, ob.prepare(seg), 0, fused, cfg, window, gate, prior,
                                  angle, extra, share)
-            assert got == want and got2 == want
+            assert got == want
             outcomes.add(got[0])
             for name in _ALL_ARRAYS:
                 assert np.array_equal(getattr(g, name), getattr(ref, name)), name
-                assert np.array_equal(getattr(fused, name), getattr(ref, name)), name
             assert g.live == ref.live and g.unfull == ref.unfull
+            if whole_model:  # observe_gated evaluates the model in the window
+                outside = outside or not np.all(
+                    (model.cells // cols >= window[0]) & (model.cells // cols < window[1])
+                    & (model.cells % cols >= window[2]) & (model.cells % cols < window[3]))
+                continue
+            assert got2 == want
+            for name in _ALL_ARRAYS:
+                assert np.array_equal(getattr(fused, name), getattr(ref, name)), name
             assert fused.live == ref.live and fused.unfull == ref.unfull
-    assert outcomes == {APPLIED, OUTLIER, OFF_TRACK}
+    # (a model over the whole grid peaks high somewhere: no outlier among these draws)
+    assert outcomes == ({APPLIED, OFF_TRACK} if whole_model else {APPLIED, OUTLIER, OFF_TRACK})
+    assert outside == whole_model  # the saved path was taken
 
 
 def test_the_rows_prepared_at_once_are_the_row_by_row_terms() -> None:
