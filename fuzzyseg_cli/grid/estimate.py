@@ -69,39 +69,62 @@ def heading_interval(centres: np.ndarray, half_widths: np.ndarray) -> tuple[floa
     """Smallest interval ``(lo, hi)`` [rad] on the circle holding every ``centre ± half_width``.
 
     ``hi − lo = 2π`` when they cover the circle. ``lo`` in [-π, π), ``hi`` may exceed π.
+    The heading bins (0.5°) are counted in one compiled pass (:func:`_interval_bins`).
     """
     if len(centres) == 0:
         return -math.pi, math.pi
-    if np.any(half_widths >= FULL - 1e-6):
-        return -math.pi, math.pi
+    lo, hi = _interval_bins(np.ascontiguousarray(centres, dtype=np.float64),
+                            np.ascontiguousarray(half_widths, dtype=np.float64))
+    return float(lo), float(hi)
+
+
+@njit(cache=True)
+def _interval_bins(centres, half_widths):  # noqa: ANN001, ANN202
+    """:func:`heading_interval` of one or more headings: the bins each ``centre ±
+    half_width`` covers, then the complement of the first largest run of uncovered bins."""
+    n = len(centres)
+    for i in range(n):
+        if half_widths[i] >= FULL - 1e-6:
+            return -math.pi, math.pi
     step = 2 * math.pi / _BINS
-    lo = np.floor((centres - half_widths + math.pi) / step).astype(np.int64)
-    hi = np.floor((centres + half_widths + math.pi) / step).astype(np.int64)
+    lo_m = np.empty(n, np.int64)
+    n_b = np.empty(n, np.int64)
+    for i in range(n):
+        lo = np.int64(math.floor((centres[i] - half_widths[i] + math.pi) / step))
+        hi = np.int64(math.floor((centres[i] + half_widths[i] + math.pi) / step))
+        lo_m[i], n_b[i] = lo % _BINS, hi - lo + 1
+        if n_b[i] >= _BINS:
+            return -math.pi, math.pi
     cover = np.zeros(_BINS + 1, np.int64)
-    lo_m, n_b = lo % _BINS, hi - lo + 1
-    full = n_b >= _BINS
-    if np.any(full):
+    for i in range(n):
+        end = lo_m[i] + n_b[i]
+        cover[lo_m[i]] += 1
+        cover[min(end, _BINS)] -= 1
+        if end > _BINS:
+            cover[0] += 1
+            cover[end - _BINS] -= 1
+    covered = np.empty(_BINS, np.bool_)
+    run = 0
+    for i in range(_BINS):
+        run += cover[i]
+        covered[i] = run > 0
+    start0 = -1
+    for i in range(_BINS):
+        if covered[i]:
+            start0 = i
+            break
+    if start0 < 0 or covered.all():  # (no heading covers no bin: n ≥ 1 covers one)
         return -math.pi, math.pi
-    end = lo_m + n_b
-    wraps = end > _BINS
-    np.add.at(cover, lo_m, 1)
-    np.add.at(cover, np.minimum(end, _BINS), -1)
-    np.add.at(cover, np.zeros(int(wraps.sum()), np.int64), 1)
-    np.add.at(cover, end[wraps] - _BINS, -1)
-    covered = np.cumsum(cover[:_BINS]) > 0
-    if covered.all():
-        return -math.pi, math.pi
-    # largest run of uncovered bins on the circle
-    free = ~covered
-    start0 = int(np.argmax(~free))  # a covered bin: rotate so the sequence starts covered
-    rolled = np.roll(free, -start0)
-    # runs of free bins: [start, end); the first longest one (rolled[0] is covered)
-    edges = np.flatnonzero(np.diff(np.concatenate([[False], rolled, [False]]).astype(np.int8)))
-    starts, ends = edges[0::2], edges[1::2]
-    j = int(np.argmax(ends - starts))
-    best_len, best_end = int(ends[j] - starts[j]), int(ends[j]) - 1
-    gap_hi = (best_end + start0) % _BINS  # last free bin of the gap
-    first_cov = (gap_hi + 1) % _BINS
+    # the first longest run of free bins, the bins taken from a covered one on
+    best_len, best_end, length = 0, 0, 0
+    for i in range(_BINS):
+        if not covered[(i + start0) % _BINS]:
+            length += 1
+            if length > best_len:
+                best_len, best_end = length, i
+        else:
+            length = 0
+    first_cov = ((best_end + start0) % _BINS + 1) % _BINS
     lo_a = -math.pi + first_cov * step
     width = (_BINS - best_len) * step
     return lo_a, lo_a + width
