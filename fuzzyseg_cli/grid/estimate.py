@@ -69,39 +69,62 @@ def heading_interval(centres: np.ndarray, half_widths: np.ndarray) -> tuple[floa
     """Smallest interval ``(lo, hi)`` [rad] on the circle holding every ``centre ± half_width``.
 
     ``hi − lo = 2π`` when they cover the circle. ``lo`` in [-π, π), ``hi`` may exceed π.
+    The heading bins (0.5°) are counted in one compiled pass (:func:`_interval_bins`).
     """
     if len(centres) == 0:
         return -math.pi, math.pi
-    if np.any(half_widths >= FULL - 1e-6):
-        return -math.pi, math.pi
+    lo, hi = _interval_bins(np.ascontiguousarray(centres, dtype=np.float64),
+                            np.ascontiguousarray(half_widths, dtype=np.float64))
+    return float(lo), float(hi)
+
+
+@njit(cache=True)
+def _interval_bins(centres, half_widths):  # noqa: ANN001, ANN202
+    """:func:`heading_interval` of one or more headings: the bins each ``centre ±
+    half_width`` covers, then the complement of the first largest run of uncovered bins."""
+    n = len(centres)
+    for i in range(n):
+        if half_widths[i] >= FULL - 1e-6:
+            return -math.pi, math.pi
     step = 2 * math.pi / _BINS
-    lo = np.floor((centres - half_widths + math.pi) / step).astype(np.int64)
-    hi = np.floor((centres + half_widths + math.pi) / step).astype(np.int64)
+    lo_m = np.empty(n, np.int64)
+    n_b = np.empty(n, np.int64)
+    for i in range(n):
+        lo = np.int64(math.floor((centres[i] - half_widths[i] + math.pi) / step))
+        hi = np.int64(math.floor((centres[i] + half_widths[i] + math.pi) / step))
+        lo_m[i], n_b[i] = lo % _BINS, hi - lo + 1
+        if n_b[i] >= _BINS:
+            return -math.pi, math.pi
     cover = np.zeros(_BINS + 1, np.int64)
-    lo_m, n_b = lo % _BINS, hi - lo + 1
-    full = n_b >= _BINS
-    if np.any(full):
+    for i in range(n):
+        end = lo_m[i] + n_b[i]
+        cover[lo_m[i]] += 1
+        cover[min(end, _BINS)] -= 1
+        if end > _BINS:
+            cover[0] += 1
+            cover[end - _BINS] -= 1
+    covered = np.empty(_BINS, np.bool_)
+    run = 0
+    for i in range(_BINS):
+        run += cover[i]
+        covered[i] = run > 0
+    start0 = -1
+    for i in range(_BINS):
+        if covered[i]:
+            start0 = i
+            break
+    if start0 < 0 or covered.all():  # (no heading covers no bin: n ≥ 1 covers one)
         return -math.pi, math.pi
-    end = lo_m + n_b
-    wraps = end > _BINS
-    np.add.at(cover, lo_m, 1)
-    np.add.at(cover, np.minimum(end, _BINS), -1)
-    np.add.at(cover, np.zeros(int(wraps.sum()), np.int64), 1)
-    np.add.at(cover, end[wraps] - _BINS, -1)
-    covered = np.cumsum(cover[:_BINS]) > 0
-    if covered.all():
-        return -math.pi, math.pi
-    # largest run of uncovered bins on the circle
-    free = ~covered
-    start0 = int(np.argmax(~free))  # a covered bin: rotate so the sequence starts covered
-    rolled = np.roll(free, -start0)
-    # runs of free bins: [start, end); the first longest one (rolled[0] is covered)
-    edges = np.flatnonzero(np.diff(np.concatenate([[False], rolled, [False]]).astype(np.int8)))
-    starts, ends = edges[0::2], edges[1::2]
-    j = int(np.argmax(ends - starts))
-    best_len, best_end = int(ends[j] - starts[j]), int(ends[j]) - 1
-    gap_hi = (best_end + start0) % _BINS  # last free bin of the gap
-    first_cov = (gap_hi + 1) % _BINS
+    # the first longest run of free bins, the bins taken from a covered one on
+    best_len, best_end, length = 0, 0, 0
+    for i in range(_BINS):
+        if not covered[(i + start0) % _BINS]:
+            length += 1
+            if length > best_len:
+                best_len, best_end = length, i
+        else:
+            length = 0
+    first_cov = ((best_end + start0) % _BINS + 1) % _BINS
     lo_a = -math.pi + first_cov * step
     width = (_BINS - best_len) * step
     return lo_a, lo_a + width
@@ -260,15 +283,32 @@ def tracked_share(h, c, k, h2, c2, k2, ox, oy, cols, x0, y0, cs, px, py, pth, ra
     hmax = np.float64(hmax32)
     if hmax <= 0.0:
         return 0.0
-    level = track_level * hmax
-    rows = len(h) // cols
+    b0, b1, b2, b3 = tracked_box(len(h) // cols, cols, x0, y0, cs, px, py, radius)
+    if b0 >= b1 or b2 >= b3:
+        return 0.0
+    return best_in_box(h, c, k, h2, c2, k2, 0, 0, cols, ox, oy, cols, b0, b1, b2, b3, x0, y0,
+                       cs, px, py, pth, radius, angle, track_level * hmax) / hmax
+
+
+@njit(cache=True)
+def tracked_box(rows, cols, x0, y0, cs, px, py, radius):  # noqa: ANN001, ANN202
+    """The square of cells (rows b0..b1-1, cols b2..b3-1) within ``radius`` [m] (in cells,
+    rounded up) of the prior's cell ``(px, py)`` [m] that :func:`tracked_share` reads."""
     reach = int(math.ceil(radius / cs))
     pr = int(math.floor((py - y0) / cs))
     pc = int(math.floor((px - x0) / cs))
-    b0, b1 = max(0, pr - reach), min(rows, pr + reach + 1)
-    b2, b3 = max(0, pc - reach), min(cols, pc + reach + 1)
-    if b0 >= b1 or b2 >= b3:
-        return 0.0
+    return (max(0, pr - reach), min(rows, pr + reach + 1), max(0, pc - reach),
+            min(cols, pc + reach + 1))
+
+
+@njit(cache=True)
+def best_in_box(h, c, k, h2, c2, k2, rb, cb, stride, ox, oy, cols, b0, b1, b2, b3, x0, y0,
+                cs, px, py, pth, radius, angle, level):  # noqa: ANN001, ANN202
+    """The highest height [-] of the prior-consistent hypothesis (:func:`tracked_share`) in
+    the box rows b0..b1-1, cols b2..b3-1 reaching ``level`` (0 when none): the belief
+    arrays ``h``…``k2`` hold cell (r, col) at ``(r - rb) * stride + col - cb`` (the whole
+    grid: 0, 0, cols; a copy of the box: b0, b2, its width), the offsets ``ox``, ``oy`` at
+    ``r * cols + col``."""
     full32 = np.float32(math.pi)
     cs32 = np.float32(cs)
     best = 0.0
@@ -276,8 +316,9 @@ def tracked_share(h, c, k, h2, c2, k2, ox, oy, cols, x0, y0, cs, px, py, pth, ra
         yc = y0 + (r + 0.5) * cs
         for col in range(b2, b3):
             q = r * cols + col
-            w1 = np.float64(h[q]) if _outside_core(c[q], k[q], pth, full32) <= angle else 0.0
-            w2 = np.float64(h2[q]) if _outside_core(c2[q], k2[q], pth, full32) <= angle \
+            j = (r - rb) * stride + col - cb
+            w1 = np.float64(h[j]) if _outside_core(c[j], k[j], pth, full32) <= angle else 0.0
+            w2 = np.float64(h2[j]) if _outside_core(c2[j], k2[j], pth, full32) <= angle \
                 else 0.0
             w = max(w1, w2)
             if w < level or w <= best:
@@ -286,7 +327,7 @@ def tracked_share(h, c, k, h2, c2, k2, ox, oy, cols, x0, y0, cs, px, py, pth, ra
             my = yc + np.float64(cs32 * oy[q])
             if math.hypot(mx - px, my - py) <= radius:
                 best = w
-    return best / hmax
+    return best
 
 
 def _tracked_best(grid: PossibilityGrid, prior: np.ndarray, radius: float, angle: float,
