@@ -293,6 +293,20 @@ def carmen_prepare(data: Path, name: str, config) -> tuple:  # noqa: ANN001
     return log, line_map, facts
 
 
+# measured once (2026-12-18), not by this benchmark's run: a local pose search per scan
+OLIN_DIAGNOSIS = (
+    "**Diagnosis (docs/method.md §5.7, 'Nomotion updates' and 'ROS maps keep their short "
+    "walls'; measured 2026-12-18 with a local pose search per scan, not rerun here).** The "
+    "robot stands still for the first 10.7 s; the first view was nearly a fix, and only the "
+    "25 updates that convergence needs held it back until 16.2 s: standing updates now "
+    "reach them at 6.2 s. Of the 85 % target: at the best pose per scan (a local search "
+    "around each estimate) 84.2 % of the points lie within 10 cm of these lines and 86.5 % "
+    "within 10 cm of the occupied cells of the map itself; about 14 % fall on nothing in the "
+    "map at any pose (people, furniture). With the former 0.3 m limit on traced lines the "
+    "estimates scored 68.5 % and the best poses 77.8 %: the lines had lost 11.7 % of the "
+    "points (pillars, door frames).\n")
+
+
 # logs only imported and mapped: localizing them end to end costs too much CPU here (the
 # speed issue); their global phase is measured on the first scans instead
 MAP_ONLY = ("infinite-corridor",)
@@ -630,6 +644,7 @@ def render_doc(intel: dict | None, olin: dict | None, carmen: list[dict] | None 
             "any localization error; the median is the measure of fit. The robot drives "
             "only 8.3 m, so this is a short test. Parameters: "
             "the defaults (`fuzzyseg params`).\n",
+            OLIN_DIAGNOSIS,
             "Both bag forms are localized: the MCAP folder and the original sqlite3 (db3) "
             "folder, which carries no message definitions and is read with the ROS 2 Humble "
             "type store.\n",
