@@ -32,6 +32,7 @@ import time
 from pathlib import Path
 
 from benchmarks.bench_peer import fuzzyseg_bin, run_measured
+from fuzzyseg_cli.io.atomic import write_text_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "speed-benchmark.md"
@@ -95,6 +96,23 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+BIG_FLOOR_HEADING = "## A big floor"
+
+
+def _kept_section(doc: Path, heading: str) -> str:
+    """The section ``heading`` of the existing ``doc`` (to its end or the next ``## ``), or
+    ``""``."""
+    try:
+        text = doc.read_text()
+    except OSError:
+        return ""
+    start = text.find(f"\n{heading}\n")
+    if start < 0:
+        return ""
+    end = text.find("\n## ", start + 1)
+    return text[start + 1:end if end >= 0 else len(text)].rstrip() + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="bench_speed", description=__doc__.split("\n")[0])
     p.add_argument("--cases", default="office,corridor,corridor-5min,corridor-20min")
@@ -121,7 +139,11 @@ def main(argv: list[str] | None = None) -> int:
            "logs, seed 1, laser + sonar, default "
            "outputs, warm cache; CPU and max RSS of the whole process (`os.wait4`); per-cycle "
            "figures from the run's own record.\n", text]
-    Path(args.out).write_text("\n".join(doc))
+    names = {r["case"] for r in rows}
+    kept = _kept_section(Path(args.out), BIG_FLOOR_HEADING) if "bigfloor" not in names else ""
+    if kept:  # a run without the big floor keeps the last one's section, which says its date
+        doc.append(kept)
+    write_text_atomic(Path(args.out), "\n".join(doc))
     print(f"wrote {args.out}")
     tmp.cleanup()
     return 0
