@@ -24,7 +24,7 @@ import numpy as np
 
 from .errors import FuzzysegError
 from .io.linemap import load_line_map
-from .io.rosmap import no_walls, read_ros_map
+from .io.rosmap import read_ros_map
 from .linemap import MATERIALS, LineMap
 
 THIN_WALL_GAP = 1.5  # cells, parallel lines closer than this are the two sides of one wall
@@ -253,8 +253,6 @@ def load_ros_map(yaml_path: str | os.PathLike[str], *, delta_max: float = 0.05, 
     ``min_length`` [m]: shorter lines are dropped. Frame ``map``, metres.
     """
     grid = read_ros_map(yaml_path, require_walls=True)
-    if not grid.occupied.any():
-        raise no_walls(yaml_path)
     line_map = occupancy_to_line_map(grid.occupied, grid.free, grid.resolution, grid.origin,
                                      delta_max=delta_max, n_min=n_min, min_length=min_length)
     if grid.materials is not None:  # a map exported by fuzzyseg: its glass and dark kept

@@ -139,57 +139,18 @@ def _cell_product2(hq, cq, kq, sq, h2, c2, k2, s2, bq, sh, sc, sk, ss_, t1, u1, 
 def _update2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2, oc2, ok2, os2, low,
              f, h_floor, b_floor, conflict, gate, cols, r0, r1, c0, c1, kmin, smin
              ):  # noqa: ANN001, ANN202
-    """``_update`` with two hypotheses per cell (``grid.belief = "hypotheses"``)."""
-    n = h.size
-    mark, once = _marks(cells, cols, r0, r1, c0, c1)
-    m = 0.0
-    for r in range(r0, r1):
-        for q in range(r * cols + c0, r * cols + c1):
-            if not mark[r - r0, q - r * cols - c0] and h[q] * f > m:
-                m = h[q] * f
-    prod = np.empty((len(cells), 9))
-    for i in range(len(cells)):
-        q = cells[i]
-        a = _cell_product2(h[q], c[q], k[q], s[q], h2[q], c2[q], k2[q], s2[q], b[q],
-                           oh[i], oc[i], ok[i], os_[i], oh2[i], oc2[i], ok2[i], os2[i],
-                           low[i], f, kmin, smin)
-        for j in range(9):
-            prod[i, j] = a[j]
-        if a[0] > m:
-            m = a[0]
+    """``_update`` with two hypotheses per cell (``grid.belief = "hypotheses"``): its dry
+    pass :func:`_dry2`, then, when the peak reaches ``gate``, its write pass :func:`_write2`.
+    Returns ``(m, applied)``: the peak used for the normalisation (the dry pass's peak when
+    refused)."""
+    m, mark, once, prod = _dry2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2,
+                                oc2, ok2, os2, low, f, cols, r0, r1, c0, c1, kmin, smin)
     if m < gate:
         return m, False
-    for r in range(r0, r1):
-        for q in range(r * cols + c0, r * cols + c1):
-            if not mark[r - r0, q - r * cols - c0]:
-                h[q] = h[q] * f
-                h2[q] = h2[q] * f
-                b[q] = b[q] * f
-    for i in range(len(cells)):
-        q = cells[i]
-        if once:
-            p = prod[i]
-            h[q], c[q], k[q], s[q], h2[q], c2[q], k2[q], s2[q], b[q] = (
-                p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8])
-            continue
-        a = _cell_product2(h[q], c[q], k[q], s[q], h2[q], c2[q], k2[q], s2[q], b[q],
-                           oh[i], oc[i], ok[i], os_[i], oh2[i], oc2[i], ok2[i], os2[i],
-                           low[i], f, kmin, smin)
-        h[q], c[q], k[q], s[q], h2[q], c2[q], k2[q], s2[q], b[q] = a
-    if m <= 0.0:
-        m = 1.0
-    add = conflict * (1.0 - m)
-    inv = 1.0 / m
-    for r in range(r0, r1):
-        for q in range(r * cols + c0, r * cols + c1):
-            h[q] = max(min(h[q] * inv, 1.0), h_floor)
-            h2[q] = min(h2[q] * inv, 1.0)
-            b[q] = max(min(max(b[q] * inv, add), 1.0), b_floor)
-    if add > b_floor:
-        for q in range(n):
-            if b[q] < add:
-                b[q] = add
-    return m, True
+    mm = _write2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2, oc2, ok2, os2,
+                 low, f, h_floor, b_floor, conflict, cols, r0, r1, c0, c1, kmin, smin, m,
+                 mark, once, prod)
+    return mm, True
 
 
 @njit(cache=True)

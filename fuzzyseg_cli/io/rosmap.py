@@ -37,6 +37,7 @@ from ..linemap import MATERIALS
 from .files import read_yaml
 
 MAP_SAVER_UNKNOWN = 205  # -, the pixel value map_saver writes for unknown cells
+NO_WALLS = "the map has no occupied cells: no walls to trace"  # read_ros_map(require_walls)
 MATERIALS_KEY = "fuzzyseg_materials"  # the YAML key naming each material's gray level
 # pixel values of the materials as exported: all occupied for map_server, whose trinary
 # threshold 0.65 takes every value below 89 for occupied
@@ -200,15 +201,10 @@ def _is_number(value: object) -> bool:
             and math.isfinite(value) and abs(value) < 1e9)
 
 
-def no_walls(path: object) -> FuzzysegError:
-    """The error for a map without one occupied cell."""
-    return FuzzysegError(f"{path}: the map has no occupied cells: no walls to trace")
-
-
 def read_ros_map(yaml_path: str | os.PathLike[str], *, require_walls: bool = False) -> RosMap:
     """Read a ROS ``map_server`` YAML and its image (module docstring). ``require_walls``:
-    refuse a map without occupied cells (:func:`no_walls`); an 8-bit image none of whose
-    pixel values is occupied is refused before its cells are classified."""
+    refuse a map without occupied cells; an 8-bit image none of whose pixel values is
+    occupied is refused before its cells are classified."""
     path = Path(yaml_path)
     meta = read_yaml(path, "map YAML")
     for key in ("image", "resolution", "origin"):
@@ -240,10 +236,12 @@ def read_ros_map(yaml_path: str | os.PathLike[str], *, require_walls: bool = Fal
         occ_lut = occupancy_from_image(np.arange(256.0), mode=mode, negate=negate,
                                        occupied_thresh=occ_t, free_thresh=free_t)[0]
         if not occ_lut[int(values.min()):int(values.max()) + 1].any():
-            raise no_walls(yaml_path)
+            raise FuzzysegError(f"{path}: {NO_WALLS}")
     occupied, free = occupancy_from_image(values, mode=mode, negate=negate,
                                           occupied_thresh=occ_t, free_thresh=free_t,
                                           alpha=alpha)
+    if require_walls and not occupied.any():
+        raise FuzzysegError(f"{path}: {NO_WALLS}")
     o = (float(origin[0]), float(origin[1]), float(origin[2]) if len(origin) == 3 else 0.0)
     materials = None
     if MATERIALS_KEY in meta:
