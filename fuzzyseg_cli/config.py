@@ -340,6 +340,10 @@ class GridConfig:
     reliability_threshold: float = 0.5  # -, converged needs at least this reliability
     min_updates: int = 25  # -, never converged before this many updates (~2.5 m or ~2 turns of
     #   motion): a single view of a symmetric building can single out a wrong place
+    standing_span: float = 2.0  # s, a robot at rest since its first update, whose repeated
+    #   views are not new evidence, converges before min_updates once every update of this
+    #   span gave a converged estimate of one hypothesis (docs/method.md §5.7 "Standing fix");
+    #   0 = min_updates only. MEASURED-REASON-TBD; range >= 0
     rival_distance: float = 1.0  # m, a cell this far from the peak blob is a rival hypothesis
     rival_ratio: float = 0.5  # -, converged needs every rival below this share of the peak
     blob_size: float = 1.0  # m, converged needs the peak region to fit in this square
@@ -411,6 +415,7 @@ RANGES: dict[str, tuple[str | float, float]] = {
         "rival_ratio", "cell_spread", "converged_max_outliers", "track_level", "track_gate",
         "recover_share", "standing_fit")},
     "grid.nomotion_period": (0.0, math.inf),
+    "grid.standing_span": (0.0, math.inf),
     "grid.recover_min": (1, math.inf), "grid.recover_heading_deg": (0.0, 180.0),
     "grid.height_floor": (POSITIVE, 1.0), "grid.peak_threshold": (POSITIVE, 1.0),
 }

@@ -247,6 +247,9 @@ class Localizer:
         self._guarded = 0  # updates so far at the last _guard (did this cycle update?)
         self._update_ns: int | None = None  # stamp of the last grid update
         self._prev_odom: np.ndarray | None = None  # the previous cycle's odometric pose
+        self._still = True  # every cycle since the first update was at rest
+        self._fix_since: tuple[int, np.ndarray] | None = None  # (stamp ns, pose) of the first
+        #   of the consecutive converged updates of one hypothesis while still (standing fix)
         # (ns, m) without an applied observation after which the robot is unseen; run()
         # raises them for logs with sparse scans (corrected CARMEN logs: one per ~3 s, ~1 m)
         self.unseen_limits = (gcfg.unseen_time * 1e9, gcfg.unseen_travel)
@@ -279,7 +282,10 @@ class Localizer:
             est = estimate(self.grid, gcfg, prior)
             self.updates += 1
             self._update_ns = r.stamp_ns
-            if self.updates < gcfg.min_updates:  # one view of a building is not a fix yet
+            # one view of a building is not a fix yet, unless a robot standing still since
+            # its first update has held one fix for standing_span
+            if (not self._tracking and self.updates < gcfg.min_updates
+                    and not self._standing_fix(r.stamp_ns, est)):
                 est = Estimate(est.pose, est.reliability, False, est.box_x, est.box_y,
                                est.box_theta)
             # observations that stopped fitting: not converged, whatever the blob looks like
@@ -305,17 +311,42 @@ class Localizer:
         taken on the move, and the pose would otherwise stay as it left it)."""
         gcfg = self.config.grid
         prev, self._prev_odom = self._prev_odom, r.odom.copy()
+        at_rest = prev is None or self._at_rest(relative(prev, r.odom))
+        self._still = self._still and at_rest
         if (gcfg.nomotion_period <= 0.0 or r.scan is None or self._update_ns is None
-                or prev is None or self._ref is None):
-            return False
-        d, a = REST_SHARE * gcfg.update_min_d, REST_SHARE * math.radians(gcfg.update_min_a_deg)
-        step = relative(prev, r.odom)
-        if math.hypot(step[0], step[1]) >= d or abs(step[2]) >= a:  # not at rest
+                or prev is None or self._ref is None or not at_rest):
             return False
         if not self._tracking:
             return r.stamp_ns - self._update_ns >= gcfg.nomotion_period * 1e9
-        rest = relative(self._ref, r.odom)
-        return math.hypot(rest[0], rest[1]) >= d or abs(rest[2]) >= a
+        return not self._at_rest(relative(self._ref, r.odom))
+
+    def _at_rest(self, step: np.ndarray) -> bool:
+        """Is the robot-frame odometry ``step`` (dx, dy [m], dθ [rad]) within ``REST_SHARE`` of
+        ``update_min_d`` and ``update_min_a_deg``?"""
+        gcfg = self.config.grid
+        return bool(math.hypot(step[0], step[1]) < REST_SHARE * gcfg.update_min_d
+                    and abs(step[2]) < REST_SHARE * math.radians(gcfg.update_min_a_deg))
+
+    def _standing_fix(self, stamp_ns: int, est: Estimate) -> bool:
+        """Before ``min_updates`` (docs/method.md §5.7 "Standing fix"): has a robot at rest
+        in every cycle since its first update held one fix for ``standing_span`` [s], i.e.
+        has every update since ``stamp_ns − standing_span`` given a converged ``est`` within
+        ``track_radius`` and ``track_angle_deg`` of the first of them? Its repeated views are
+        not new evidence about the place (§5.5), so their number does not count; that one
+        hypothesis keeps beating every other one while the robot stands does."""
+        gcfg = self.config.grid
+        if gcfg.standing_span <= 0.0 or not self._still or not est.converged:
+            self._fix_since = None
+            return False
+        if self._fix_since is not None:
+            first = self._fix_since[1]
+            if (math.hypot(*(est.pose[:2] - first[:2])) > gcfg.track_radius
+                    or abs(wrap_angle(est.pose[2] - first[2]))
+                    > math.radians(gcfg.track_angle_deg)):
+                self._fix_since = None  # another hypothesis: its span starts now
+        if self._fix_since is None:
+            self._fix_since = (stamp_ns, est.pose.copy())
+        return stamp_ns - self._fix_since[0] >= gcfg.standing_span * 1e9
 
     # --- faults in the data (docs/formats.md "Localization results"): gaps, NaN guards
     def _after_gap(self, r: Readings) -> None:

@@ -95,13 +95,16 @@ def test_a_cycles_observations_go_in_strongest_first(office_log, monkeypatch) ->
     assert all(v == sorted(v, reverse=True) for v in cycles)
 
 
-def _standing(loc, log, odoms) -> None:  # noqa: ANN001
-    """Step ``loc`` with the log's first scan at 10 Hz, at the odometric poses ``odoms``."""
+def _standing(loc, log, odoms, start: int = 0):  # noqa: ANN001, ANN202
+    """Step ``loc`` with the log's first scan at 10 Hz from cycle ``start``, at the odometric
+    poses ``odoms``; the last estimate."""
     from fuzzyseg_cli.localize import Readings
 
     t0, scan = int(log.scans.stamps_ns[0]), log.scans.ranges[0]
-    for i, odom in enumerate(odoms):
-        loc.step(Readings(t0 + i * 100_000_000, np.asarray(odom, float), 0.0, scan))
+    est = None
+    for i, odom in enumerate(odoms, start):
+        est = loc.step(Readings(t0 + i * 100_000_000, np.asarray(odom, float), 0.0, scan))
+    return est
 
 
 def _grid_cfg(**kw) -> Config:  # noqa: ANN003
@@ -116,7 +119,7 @@ def test_a_standing_robot_is_updated_every_nomotion_period_until_the_first_fix(o
     world, log = office_log
     still = [log.odom.poses[0]] * 31  # 3 s standing
     for period, updates in ((0.5, 7), (0.25, 11), (0.0, 1)):  # 0.25: every third scan
-        cfg = _grid_cfg(nomotion_period=period, min_updates=10**6)
+        cfg = _grid_cfg(nomotion_period=period, min_updates=10**6, standing_span=0.0)
         loc = Localizer(world, cfg, log.scans, None)
         _standing(loc, log, still)
         assert loc.updates == updates
@@ -135,6 +138,69 @@ def test_a_tracked_robot_coming_to_rest_is_updated_once(office_log):
         loc._tracking = True  # as after a fix
         _standing(loc, log, [p1] * 10)  # moves 3 cm, then stands: one update at rest
         assert loc.updates == updates
+
+
+def test_a_robot_standing_since_its_first_update_converges_after_standing_span(office_log):
+    # its repeated views are not new evidence, so their number (min_updates) does not decide:
+    # one hypothesis holding for standing_span does (docs/method.md §5.7 "Standing fix")
+    from fuzzyseg_cli.localize import Localizer
+
+    world, log = office_log
+    truth = np.asarray(log.ground_truth.poses[0], float)
+    still = [log.odom.poses[0]] * 41  # 4 s standing at 10 Hz, views every 0.3 s
+    first = {}
+    for span in (2.0, 1.0, 0.0):
+        loc = Localizer(world, _grid_cfg(standing_span=span), log.scans, None)
+        flags = []
+        for i, odom in enumerate(still):
+            est = _standing(loc, log, [odom], start=i)
+            flags.append(est.converged)
+        first[span] = flags.index(True) if any(flags) else None
+        assert loc.updates < loc.config.grid.min_updates
+        if first[span] is not None:
+            assert np.hypot(*(est.pose[:2] - truth[:2])) < 0.2
+            assert all(flags[first[span]:])  # a fix once given stands while the robot does
+    assert first[0.0] is None  # min_updates alone: 14 views of one place are no fix
+    assert first[1.0] is not None and first[2.0] is not None
+    assert 9 <= first[1.0] < first[2.0] <= 24  # cycles: >= 0.9 s, <= 2.4 s of standing
+
+
+def test_a_standing_fix_needs_one_hypothesis_over_the_whole_span(office_log):
+    from fuzzyseg_cli.grid.estimate import Estimate
+    from fuzzyseg_cli.localize import Localizer
+
+    world, log = office_log
+    loc = Localizer(world, _grid_cfg(standing_span=1.0), log.scans, None)
+    box = (np.zeros(2), np.zeros(2), np.zeros(2))
+
+    def est(x: float, theta: float = 0.0, converged: bool = True) -> Estimate:
+        return Estimate(np.array([x, 0.0, theta]), 0.9, converged, *box)
+
+    s = 1_000_000_000
+    assert not loc._standing_fix(0, est(0.0))
+    assert not loc._standing_fix(s // 2, est(0.1))
+    assert loc._standing_fix(s, est(0.2))  # within track_radius of the first: one hypothesis
+    assert not loc._standing_fix(s + 1, est(0.9))  # 0.9 m away: its span starts again
+    assert not loc._standing_fix(2 * s, est(0.9, np.pi))  # turned 180 deg: again
+    assert not loc._standing_fix(3 * s, est(0.9, np.pi, converged=False))  # a gap in the fix
+    assert not loc._standing_fix(3 * s + 1, est(0.9, np.pi))
+    assert loc._standing_fix(4 * s + 1, est(0.9, np.pi))
+    loc._still = False  # the robot moved once: min_updates decides
+    assert not loc._standing_fix(9 * s, est(0.9, np.pi))
+
+
+def test_a_robot_that_moved_before_standing_gets_no_standing_fix(office_log):
+    from fuzzyseg_cli.localize import Localizer
+
+    world, log = office_log
+    p0 = np.asarray(log.odom.poses[0], float)
+    c, s = np.cos(p0[2]), np.sin(p0[2])
+    p1 = p0 + np.array([0.15 * c, 0.15 * s, 0.0])  # one step of 15 cm, then standing 4 s
+    loc = Localizer(world, _grid_cfg(standing_span=1.0), log.scans, None)
+    ests = [_standing(loc, log, [p0])] + [_standing(loc, log, [p1], start=i + 1)
+                                          for i in range(40)]
+    assert not loc._still and loc.updates < loc.config.grid.min_updates
+    assert not any(e.converged for e in ests)
 
 
 def test_a_slowly_moving_robot_gets_no_nomotion_updates(office_log):
