@@ -343,7 +343,9 @@ class GridConfig:
     standing_span: float = 2.0  # s, a robot at rest since its first update, whose repeated
     #   views are not new evidence, converges before min_updates once every update of this
     #   span gave a converged estimate of one hypothesis (docs/method.md §5.7 "Standing fix");
-    #   0 = min_updates only. MEASURED-REASON-TBD; range >= 0
+    #   0 = min_updates only. Olin: converged at 2.3 s instead of 6.2 s; 180 standing
+    #   simulations: the same fixes as min_updates for any span of 0-4 s; 2.5 times the 0.8 s
+    #   a wrong fix held while a robot turned (office seed 1); range >= 0
     rival_distance: float = 1.0  # m, a cell this far from the peak blob is a rival hypothesis
     rival_ratio: float = 0.5  # -, converged needs every rival below this share of the peak
     blob_size: float = 1.0  # m, converged needs the peak region to fit in this square
