@@ -295,11 +295,14 @@ def carmen_prepare(data: Path, name: str, config) -> tuple:  # noqa: ANN001
 
 # measured once (2026-12-18), not by this benchmark's run: a local pose search per scan
 OLIN_DIAGNOSIS = (
-    "**Diagnosis (docs/method.md §5.7, 'Nomotion updates' and 'ROS maps keep their short "
-    "walls'; measured 2026-12-18 with a local pose search per scan, not rerun here).** The "
-    "robot stands still for the first 10.7 s; the first view was nearly a fix, and only the "
-    "25 updates that convergence needs held it back until 16.2 s: standing updates now "
-    "reach them at 6.2 s. Of the 85 % target: at the best pose per scan (a local search "
+    "**Diagnosis (docs/method.md §5.7, 'Nomotion updates', 'Standing fix' and 'ROS maps keep "
+    "their short walls'; the best-pose figures measured 2026-12-18 with a local pose search "
+    "per scan, not rerun here).** The robot stands still for the first 10.7 s; the first "
+    "view was nearly a fix, and only the 25 updates that convergence needs held it back "
+    "until 16.2 s (6.2 s with standing updates counted). A robot at rest since its first "
+    "update now converges once every update of 2 s gave one converged hypothesis: its "
+    "repeated views are not new evidence, so their number does not count. Of the 85 % "
+    "target: at the best pose per scan (a local search "
     "around each estimate) 84.2 % of the points lie within 10 cm of these lines and 86.5 % "
     "within 10 cm of the occupied cells of the map itself; about 14 % fall on nothing in the "
     "map at any pose (people, furniture). With the former 0.3 m limit on traced lines the "
