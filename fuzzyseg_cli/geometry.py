@@ -28,8 +28,25 @@ def wrap_angle(a: np.ndarray | float) -> np.ndarray:
     return wrap(np.asarray(a, dtype=float))
 
 
+def _pose3(a: object) -> bool:
+    """``a`` is one float64 pose (3,): the scalar path of :func:`compose` and friends."""
+    return type(a) is np.ndarray and a.shape == (3,) and a.dtype == np.float64
+
+
+# The scalar path computes each element with the same operations in the same order as the
+# array path (numpy's cos / sin on a float run the same loop; float arithmetic and % are
+# IEEE double as numpy's): the results are the same to the bit, without the small arrays
+# and np.stack of the array path (~15 µs a call; a tracking cycle makes several).
+_cos, _sin = np.cos, np.sin
+
+
 def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a ⊕ b``: pose ``b`` (expressed in frame ``a``) in ``a``'s parent frame. (..., 3)."""
+    if _pose3(a) and _pose3(b):
+        a0, a1, a2 = a.tolist()
+        b0, b1, b2 = b.tolist()
+        c, s = _cos(a2), _sin(a2)
+        return np.array((a0 + c * b0 - s * b1, a1 + s * b0 + c * b1, wrap(a2 + b2)))
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
     x = a[..., 0] + c * b[..., 0] - s * b[..., 1]
@@ -37,8 +54,15 @@ def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([x, y, wrap_angle(a[..., 2] + b[..., 2])], axis=-1)
 
 
+def _inverse3(a0: float, a1: float, a2: float) -> tuple[float, float, float]:
+    c, s = _cos(a2), _sin(a2)
+    return -c * a0 - s * a1, s * a0 - c * a1, wrap(-a2)
+
+
 def inverse(a: np.ndarray) -> np.ndarray:
     """``⊖a``, so that ``compose(inverse(a), a) = 0``."""
+    if _pose3(a):
+        return np.array(_inverse3(*a.tolist()))
     a = np.asarray(a, dtype=float)
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
     x = -c * a[..., 0] - s * a[..., 1]
@@ -48,6 +72,12 @@ def inverse(a: np.ndarray) -> np.ndarray:
 
 def relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``⊖a ⊕ b``: pose ``b`` seen from pose ``a`` (both in the same frame)."""
+    if _pose3(a) and _pose3(b):
+        a0, a1, a2 = _inverse3(*a.tolist())
+        b0, b1, b2 = b.tolist()
+        a0, a1, a2 = float(a0), float(a1), float(a2)
+        c, s = _cos(a2), _sin(a2)
+        return np.array((a0 + c * b0 - s * b1, a1 + s * b0 + c * b1, wrap(a2 + b2)))
     return compose(inverse(a), b)
 
 

@@ -159,13 +159,21 @@ class FuzzySegments:
         return np.linalg.norm(self.end - self.start, axis=1)
 
     def select(self, mask: np.ndarray) -> FuzzySegments:
-        return FuzzySegments(*(getattr(self, f)[mask] for f in _FIELDS))
+        # field by field, spelled out: called several times a cycle (fusion, localize)
+        return FuzzySegments(self.rho[mask], self.theta[mask], self.t_rho[mask],
+                             self.t_theta[mask], self.start[mask], self.end[mask],
+                             self.k[mask], self.source[mask], self.oldest_ns[mask])
 
     @staticmethod
     def concat(parts: list[FuzzySegments]) -> FuzzySegments:
         parts = [p for p in parts if len(p)]
         if not parts:
             return FuzzySegments.empty()
+        if len(parts) == 1:  # the same arrays as np.concatenate would copy
+            p = parts[0]
+            return FuzzySegments(p.rho.copy(), p.theta.copy(), p.t_rho.copy(),
+                                 p.t_theta.copy(), p.start.copy(), p.end.copy(), p.k.copy(),
+                                 p.source.copy(), p.oldest_ns.copy())
         return FuzzySegments(*(np.concatenate([getattr(p, f) for p in parts]) for f in _FIELDS))
 
 

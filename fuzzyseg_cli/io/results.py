@@ -250,15 +250,22 @@ def write_results(path: str | Path, run: LocalizationRun, odom: PoseTrack | None
             if not (copied and _tf_has_odom(inputs, frame_name(base_frame), salvage)):
                 add_tf(out, odom, "odom", frame_name(base_frame))
         def cycles() -> Iterator[tuple[int, int, bytes]]:
+            # the per-cycle numbers as Python values, converted once for the whole run
+            stamps = np.asarray(est.stamps_ns, dtype=np.int64).tolist()
+            poses = np.asarray(est.poses, dtype=np.float64).tolist()
+            boxes = np.concatenate([np.asarray(est.box_x, dtype=np.float64).reshape(-1, 2),
+                                    np.asarray(est.box_y, dtype=np.float64).reshape(-1, 2),
+                                    np.asarray(est.box_theta, dtype=np.float64).reshape(-1, 2)],
+                                   axis=1).tolist()
+            reliability = np.asarray(est.reliability, dtype=np.float64).tolist()
+            converged = np.asarray(est.converged, dtype=bool).tolist()
             for i in range(len(est)):
-                stamp = int(est.stamps_ns[i])
-                x, y, theta = (float(v) for v in est.poses[i])
+                stamp = stamps[i]
+                x, y, theta = poses[i]
                 yield stamp, 0, pack_pose_cov(stamp, "map", x, y, theta,
                                               _covariance(est, i).tolist())
-                boxes = np.concatenate([est.box_x[i], est.box_y[i], est.box_theta[i]])
-                yield stamp, 1, pack_state(stamp, "map", x, y, theta,
-                                           float(est.reliability[i]), bool(est.converged[i]),
-                                           np.asarray(boxes, dtype=np.float64).tolist())
+                yield stamp, 1, pack_state(stamp, "map", x, y, theta, reliability[i],
+                                           converged[i], boxes[i])
                 yield stamp, 2, box_markers_cdr(est, i)
 
         frame = _belief_frame(run.beliefs)
