@@ -295,3 +295,30 @@ def line_markers_template(frame: str, markers: tuple[tuple, ...]) -> Template:
 def points_bytes(xy: Sequence[tuple[float, float]]) -> bytes:
     """geometry_msgs/Point of each (x, y) [m], z = 0."""
     return struct.pack(f"<{3 * len(xy)}d", *(v for x, y in xy for v in (x, y, 0.0)))
+
+
+@functools.cache
+def occupancy_grid_template(frame: str) -> Template:
+    """``nav_msgs/OccupancyGrid`` up to its data: slots ``stamp``, ``load`` (map_load_time),
+    ``info`` (float32 resolution, uint32 width, height, then the origin pose: 7 float64)."""
+    return (Template().header(frame).slot("load", 8, 4).slot("info", 12, 4)
+            .slot("origin", 56, 8))
+
+
+_GRID_INFO = struct.Struct("<f2I")
+_ORIGIN = struct.Struct("<7d")
+_U32 = struct.Struct("<I")
+
+
+def occupancy_grid_cdr(stamp_ns: int, frame: str, resolution: float, width: int, height: int,
+                       x0: float, y0: float, data: np.ndarray) -> bytes:
+    """CDR bytes of a ``nav_msgs/OccupancyGrid`` stamped (and loaded) at ``stamp_ns`` [ns]:
+    ``width`` × ``height`` cells of ``resolution`` [m], origin (x0, y0) [m] with no rotation,
+    ``data`` int8 row-major (the same bytes as rosbags' serialization)."""
+    stamp = time_bytes(stamp_ns)
+    head = occupancy_grid_template(frame).fill({
+        "stamp": stamp, "load": stamp,
+        "info": _GRID_INFO.pack(resolution, width, height),
+        "origin": _ORIGIN.pack(x0, y0, 0.0, 0.0, 0.0, math.sin(0.0), math.cos(0.0))})
+    raw = np.ascontiguousarray(data, dtype=np.int8).tobytes()
+    return head + _U32.pack(len(data)) + raw

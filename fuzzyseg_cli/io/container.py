@@ -124,7 +124,7 @@ class McapOut:
         self.writer = Writer(stream, compression=CompressionType.ZSTD,
                              use_summary_offsets=summary_offsets)
         self.writer.start(profile="ros2", library=f"fuzzyseg {__version__}")
-        self.store = typestore()
+        self._store: object | None = None  # the type store, built on first use (~0.1 s)
         self.schemas: dict[str, int] = {}
         self.channels: dict[str, int] = {}
         self.sequence: dict[int, int] = {}
@@ -132,6 +132,13 @@ class McapOut:
         # what was queued before each stream, and the streams, in the order they were given
         self._sources: list[Iterable[tuple[int, int, int, bytes]]] = []
         self._queued = 0
+
+    @property
+    def store(self) -> object:
+        """The shared type store (:func:`~.messages.typestore`), for :meth:`add`."""
+        if self._store is None:
+            self._store = typestore()
+        return self._store
 
     def channel(self, topic: str, typename: str, definition: str | None = None) -> int:
         """The channel of ``topic`` (registered on first use, with ``definition`` or our
@@ -260,10 +267,16 @@ class McapOut:
         for queued in sources:
             if isinstance(queued, list):
                 queued.sort(key=lambda p: (p[0], p[1]))
-        streamed = ((stamp, -1, self.channel(topic, typename, definition), raw)
-                    for stamp, topic, typename, definition, raw in stream)
+        def streamed() -> Iterator[tuple[int, int, int, bytes]]:
+            cids: dict[str, int] = {}  # topic -> channel, registered at its first message
+            for stamp, topic, typename, definition, raw in stream:
+                cid = cids.get(topic)
+                if cid is None:
+                    cid = cids[topic] = self.channel(topic, typename, definition)
+                yield stamp, -1, cid, raw
+
         # at equal stamps: the copied log first, then our messages in the order given
-        merged = heapq.merge(*sources, streamed, key=lambda p: (p[0], p[1] >= 0))
+        merged = heapq.merge(*sources, streamed(), key=lambda p: (p[0], p[1] >= 0))
         if not self._add_messages(merged):
             for stamp, _, cid, raw in merged:
                 seq = self.sequence[cid] = self.sequence[cid] + 1

@@ -93,16 +93,26 @@ def typestore() -> Typestore:
 
 
 @functools.cache
-def msgdef_text(typename: str) -> str:
+def msgdef_text(typename: str, static: bool = True) -> str:
     """The ``ros2msg`` schema text of ``typename`` (with every dependency after ``MSG:`` lines).
 
-    This is the text MCAP files embed as a schema of encoding ``ros2msg``.
+    This is the text MCAP files embed as a schema of encoding ``ros2msg``. The types
+    fuzzyseg writes come from :data:`.msgdefs.MSGDEFS` (the same texts, without building
+    the type store) unless ``static`` is False.
     """
+    if static:
+        from .msgdefs import MSGDEFS
+
+        if typename in MSGDEFS:
+            return MSGDEFS[typename]
     try:
         text, _ = typestore().generate_msgdef(typename, ros_version=2)
     except Exception as exc:  # rosbags raises TypesysError / KeyError for unknown types
         raise FuzzysegError(f"unknown message type {typename!r} ({exc})") from None
     return text
+
+
+_FROM_DEFINITIONS: dict[tuple[tuple[str, str], ...], tuple[Typestore, list[str]]] = {}
 
 
 def typestore_from_definitions(definitions: dict[str, str]) -> tuple[Typestore, list[str]]:
@@ -111,7 +121,19 @@ def typestore_from_definitions(definitions: dict[str, str]) -> tuple[Typestore, 
     Types whose definition is empty or cannot be parsed fall back to the ROS 2 Humble
     definitions when Humble knows them. Returns the store and the type names that could be
     decoded neither way.
+
+    One store per set of definitions in a process: ``localize`` opens its log three times
+    (read, the /tf check, the copy into the results), and building a store (parsing and
+    generating the (de)serializers) costs ~0.07 s each time.
     """
+    key = tuple(definitions.items())
+    if key not in _FROM_DEFINITIONS:
+        _FROM_DEFINITIONS[key] = _build_from_definitions(definitions)
+    store, unknown = _FROM_DEFINITIONS[key]
+    return store, list(unknown)
+
+
+def _build_from_definitions(definitions: dict[str, str]) -> tuple[Typestore, list[str]]:
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     store = get_typestore(Stores.EMPTY)

@@ -24,6 +24,7 @@ from .cdr import (
     frame_name,
     header_msg,
     line_markers_template,
+    occupancy_grid_cdr,
     pack_pose_cov,
     pack_state,
     pack_tf,
@@ -129,6 +130,43 @@ def map_markers_msg(line_map: LineMap, stamp_ns: int) -> object:
                         _point(*(line_map.ends[i] + off * normal))]
         markers.append(_marker(header, "map/fuzzy_width", pts, (1.0, 0.5, 0.0, 0.6), 0.01))
     return new(MARKER_ARRAY, markers=markers)
+
+
+def map_grid_cdr(line_map: LineMap, stamp_ns: int, resolution: float = MAP_RESOLUTION
+                 ) -> bytes:
+    """CDR bytes of :func:`map_grid_msg` (the same bytes as rosbags' serialization)."""
+    occupied, origin = line_map.rasterise(resolution)
+    rows, cols = occupied.shape
+    return occupancy_grid_cdr(stamp_ns, "map", float(resolution), cols, rows,
+                              float(origin[0]), float(origin[1]),
+                              (occupied.astype(np.int8) * 100).reshape(-1))
+
+
+def map_markers_cdr(line_map: LineMap, stamp_ns: int) -> bytes:
+    """CDR bytes of :func:`map_markers_msg` (the same bytes as rosbags' serialization)."""
+    markers, points = [], []
+    for material, rgba in MATERIAL_COLOURS.items():
+        pick = np.flatnonzero(line_map.materials == material)
+        if len(pick) == 0:
+            continue
+        pts = [(float(p[0]), float(p[1])) for i in pick
+               for p in (line_map.starts[i], line_map.ends[i])]
+        markers.append((f"map/{material}", 5, 0.05, rgba, len(pts)))
+        points.append(pts)
+    if line_map.is_fuzzy:
+        pts = []
+        for i in range(len(line_map)):
+            normal = np.array([math.cos(line_map.theta[i]), math.sin(line_map.theta[i])])
+            for off in (line_map.t_rho[i, 0], line_map.t_rho[i, 3]):
+                for p in (line_map.starts[i] + off * normal, line_map.ends[i] + off * normal):
+                    pts.append((float(p[0]), float(p[1])))
+        markers.append(("map/fuzzy_width", 5, 0.01, (1.0, 0.5, 0.0, 0.6), len(pts)))
+        points.append(pts)
+    values = {"stamp": time_bytes(stamp_ns)}
+    for k, pts in enumerate(points):
+        if pts:
+            values[f"points{k}"] = points_bytes(pts)
+    return line_markers_template("map", tuple(markers)).fill(values)
 
 
 def box_markers_msg(est: Estimates, i: int, arrow_m: float = 0.6) -> object:
@@ -240,8 +278,9 @@ def write_results(path: str | Path, run: LocalizationRun, odom: PoseTrack | None
     def fill(out: McapOut) -> None:
         start = int(est.stamps_ns[0]) if len(est) else 0
         if run.line_map is not None and len(run.line_map):
-            out.add("/map", OCCUPANCY_GRID, map_grid_msg(run.line_map, start), start)
-            out.add("/map/segments", MARKER_ARRAY, map_markers_msg(run.line_map, start), start)
+            out.add_raw("/map", OCCUPANCY_GRID, map_grid_cdr(run.line_map, start), start)
+            out.add_raw("/map/segments", MARKER_ARRAY, map_markers_cdr(run.line_map, start),
+                        start)
         if odom is not None and len(odom) and len(est):
             stamps, poses = map_to_odom(est, odom)
             out.add_series("/tf", TF_MESSAGE, stamps,
@@ -275,12 +314,9 @@ def write_results(path: str | Path, run: LocalizationRun, odom: PoseTrack | None
                 heights, (x0, y0) = _in_frame(b, frame)
                 rows, cols = heights.shape
                 data = np.clip(np.rint(np.nan_to_num(heights) * 100.0), 0, 100).astype(np.int8)
-                info = new("nav_msgs/msg/MapMetaData", map_load_time=ros_time(b.stamp_ns),
-                           resolution=float(b.resolution), width=cols, height=rows,
-                           origin=pose_msg(x0, y0, 0.0))
-                grid = new(OCCUPANCY_GRID, header=header_msg(b.stamp_ns, "map"), info=info,
-                           data=data.reshape(-1))
-                yield int(b.stamp_ns), 0, bytes(out.store.serialize_cdr(grid, OCCUPANCY_GRID))
+                yield int(b.stamp_ns), 0, occupancy_grid_cdr(
+                    int(b.stamp_ns), "map", float(b.resolution), cols, rows, float(x0),
+                    float(y0), data.reshape(-1))
 
         # made as they are written (the memory of a run does not grow with its log), when
         # in time order; else queued, and sorted on writing

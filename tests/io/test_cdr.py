@@ -12,6 +12,7 @@ from fuzzyseg_cli.io.cdr import header_msg, pack_pose_cov, pack_state, pose_msg
 from fuzzyseg_cli.io.messages import (
     LOCALIZATION_STATE,
     MARKER_ARRAY,
+    OCCUPANCY_GRID,
     POSE_COV_STAMPED,
     new,
     typestore,
@@ -76,3 +77,51 @@ def test_box_markers_equal_rosbags(seed: int) -> None:
                     np.column_stack([lo[:, 1], hi[:, 1]]), theta)
     for i in range(n):
         assert box_markers_cdr(est, i) == _ser(box_markers_msg(est, i), MARKER_ARRAY), i
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_occupancy_grid_equals_rosbags(seed: int) -> None:
+    """The /map and /belief packer: random sizes, origins, resolutions, cell values."""
+    from fuzzyseg_cli.io.cdr import occupancy_grid_cdr, ros_time
+
+    rng = np.random.default_rng(seed)
+    rows, cols = (int(v) for v in rng.integers(0, 40, 2))
+    data = rng.integers(-128, 128, rows * cols).astype(np.int8)
+    stamp = int(rng.choice(STAMPS))
+    res = float(rng.uniform(0.001, 2.0))  # float32 on the wire
+    x0, y0 = _values(rng, 2)
+    frame = "map" if seed % 2 else "a_longer/frame"
+    info = new("nav_msgs/msg/MapMetaData", map_load_time=ros_time(stamp), resolution=res,
+               width=cols, height=rows, origin=pose_msg(x0, y0, 0.0))
+    grid = new(OCCUPANCY_GRID, header=header_msg(stamp, frame), info=info, data=data)
+    assert occupancy_grid_cdr(stamp, frame, res, cols, rows, x0, y0, data) == \
+        _ser(grid, OCCUPANCY_GRID)
+
+
+@pytest.mark.parametrize("world", ["office", "corridor", "lab"])
+def test_map_messages_equal_rosbags(world: str) -> None:
+    """/map and /map/segments of a crisp world and of its fuzzy map (with fuzzy widths)."""
+    from fuzzyseg_cli.geometry import line_from_endpoints
+    from fuzzyseg_cli.io.results import (
+        map_grid_cdr,
+        map_grid_msg,
+        map_markers_cdr,
+        map_markers_msg,
+    )
+    from fuzzyseg_cli.linemap import LineMap
+    from fuzzyseg_cli.sim.worlds import load_world
+
+    crisp = load_world(world)
+    n = len(crisp)
+    rng = np.random.default_rng(n)
+    width = np.sort(rng.uniform(0.0, 0.2, (n, 2)), axis=1)
+    rho, theta = line_from_endpoints(crisp.starts, crisp.ends)
+    fuzzy = LineMap(crisp.starts, crisp.ends, crisp.materials, rho=rho, theta=theta,
+                    t_rho=np.stack([-width[:, 1], -width[:, 0], width[:, 0], width[:, 1]], 1),
+                    t_theta=np.zeros((n, 4)), k=np.ones(n, np.int64))
+    assert fuzzy.is_fuzzy
+    for m in (crisp, fuzzy):
+        assert map_grid_cdr(m, 1_234_567_890) == _ser(map_grid_msg(m, 1_234_567_890),
+                                                      OCCUPANCY_GRID)
+        assert map_markers_cdr(m, 1_234_567_890) == _ser(map_markers_msg(m, 1_234_567_890),
+                                                         MARKER_ARRAY)

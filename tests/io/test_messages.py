@@ -59,3 +59,22 @@ def test_definitions_fall_back_to_humble_and_report_unknown_types():
 def test_new_rejects_unknown_fields():
     with pytest.raises(TypeError, match="no fields"):
         new("geometry_msgs/msg/Point", w=1.0)
+
+
+def test_static_definitions_are_the_type_store_texts():
+    """io/msgdefs.py holds, for each type fuzzyseg writes, the text the type store makes."""
+    from fuzzyseg_cli.io.msgdefs import MSGDEFS
+
+    assert MSGDEFS
+    for name, text in MSGDEFS.items():
+        assert text == msgdef_text(name, static=False), name
+        assert msgdef_text(name) == text
+
+
+def test_definitions_store_is_built_once_per_set():
+    defs = {"fuzzyseg_msgs/msg/LocalizationState": msgdef_text(LOCALIZATION_STATE)}
+    a, unknown_a = typestore_from_definitions(defs)
+    b, unknown_b = typestore_from_definitions(dict(defs))
+    assert a is b and unknown_a == unknown_b == []
+    unknown_a.append("x")  # the caller's list, not the cached one
+    assert typestore_from_definitions(defs)[1] == []
