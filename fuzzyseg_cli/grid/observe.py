@@ -1012,8 +1012,10 @@ class Observer:
         ncell = grid.height.size
         self._two = config.belief != "paper"
         # per cell, reset after every call: height, centre, core, support, low, and the
-        # second hypothesis' height, centre, core, support
-        self._scratch = np.zeros((9, ncell), np.float32)
+        # second hypothesis' height, centre, core, support; stored cell by cell (a (9,
+        # cells) view of (cells, 9)), so that the kernel's reads and writes of one cell
+        # fall on one or two cache lines instead of nine
+        self._scratch = np.zeros((ncell, 9), np.float32).T
         self._zero_offsets = np.zeros(ncell, np.float32)
         self._touched = np.zeros(ncell, np.int32)
         # per map segment, reset after every call: its terms for this observation, a mark

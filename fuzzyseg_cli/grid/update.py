@@ -212,14 +212,15 @@ def _dry2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2, oc2, ok2, 
     """The dry pass of :func:`_update2`, writing nothing: ``(m, mark, once, prod)``, the
     product's peak before normalisation, the window's touched cells and whether each touched
     cell lies in the window and is touched once (:func:`_marks`), and each observed cell's
-    product (:func:`_cell_product2`, 9 values)."""
+    product (:func:`_cell_product2`, 9 values, as float32)."""
     mark, once = _marks(cells, cols, r0, r1, c0, c1)
     m = 0.0
     for r in range(r0, r1):
         for q in range(r * cols + c0, r * cols + c1):
             if not mark[r - r0, q - r * cols - c0] and h[q] * f > m:
                 m = h[q] * f
-    prod = np.empty((len(cells), 9))
+    # float32: every consumer stores or rounds the values to float32 (the same digits)
+    prod = np.empty((len(cells), 9), np.float32)
     for i in range(len(cells)):
         q = cells[i]
         a = _cell_product2(h[q], c[q], k[q], s[q], h2[q], c2[q], k2[q], s2[q], b[q],
@@ -240,7 +241,6 @@ def _write2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2, oc2, ok2
     ``once``, ``prod``) let the observation in; the same values. With ``once`` each window
     cell is scaled (or takes its product) and normalised in one visit. Returns the peak
     used for the normalisation (1 when ``m`` ≤ 0)."""
-    n = h.size
     mm = m if m > 0.0 else 1.0
     add = conflict * (1.0 - mm)
     inv = 1.0 / mm
@@ -279,10 +279,36 @@ def _write2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2, oc2, ok2
                 h2[q] = min(h2[q] * inv, 1.0)
                 b[q] = max(min(max(b[q] * inv, add), 1.0), b_floor)
     if add > b_floor:
+        _lift_outside(b, add, cols, r0, r1, c0, c1)
+    return mm
+
+
+@njit(cache=True)
+def _lift_outside(b, add, cols, r0, r1, c0, c1):  # noqa: ANN001, ANN202
+    """The conflict's lift of every bias to ``add`` after :func:`_write2`, whose window
+    (rows r0..r1-1, cols c0..c1-1) it need not visit when ``add`` ≤ 1: a window cell's bias
+    was stored as float32(v) with v ≥ add, which is float32(add) or more (rounding to the
+    nearest float32 is monotone, and no float32 lies nearer add than float32(add)), so
+    the lift would store what it holds. A whole-grid window leaves nothing to visit."""
+    n = len(b)
+    if add > 1.0 or r0 >= r1 or c0 >= c1:
         for q in range(n):
             if b[q] < add:
                 b[q] = add
-    return mm
+        return
+    for q in range(r0 * cols):
+        if b[q] < add:
+            b[q] = add
+    for r in range(r0, r1):
+        for q in range(r * cols, r * cols + c0):
+            if b[q] < add:
+                b[q] = add
+        for q in range(r * cols + c1, (r + 1) * cols):
+            if b[q] < add:
+                b[q] = add
+    for q in range(r1 * cols, n):
+        if b[q] < add:
+            b[q] = add
 
 
 @njit(cache=True)
