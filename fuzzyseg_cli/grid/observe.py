@@ -796,7 +796,9 @@ def _sensor_model(band, geom, obs, window, mass, scratch, two):  # noqa: ANN001,
     ``scratch`` ((9, cells) float32: heights, centres, cores, supports, lows and the second
     hypothesis' heights, centres, cores, supports; touched cells; (S, 16) float64
     per-segment terms; (2, S) int32 marks and the list of marked segments, marks left
-    zero). ``two``: keep a second hypothesis.
+    zero; (9·cells,) float32 room for ``o``). ``two``: keep a second hypothesis.
+    ``cells`` and ``o`` are views of the scratch (``touched``, the room for ``o``): the
+    next call overwrites them.
     Only the blocks the window overlaps are read; a cell lies in one block, where its
     segments come in ascending order, as in a scan of every segment.
 
@@ -810,7 +812,7 @@ def _sensor_model(band, geom, obs, window, mass, scratch, two):  # noqa: ANN001,
     rho_o, theta_o, tr, k_th, s_th, ends_b, margin = obs
     r0, r1, c0, c1 = window
     off_x, off_y, spread = mass
-    sc, touched, memo, marks = scratch
+    sc, touched, memo, marks, out = scratch
     mark, seen = marks[0], marks[1]
     s_h, s_c, s_k, s_s, s_low = sc[0], sc[1], sc[2], sc[3], sc[4]
     s_h2, s_c2, s_k2, s_s2 = sc[5], sc[6], sc[7], sc[8]
@@ -973,8 +975,10 @@ def _sensor_model(band, geom, obs, window, mass, scratch, two):  # noqa: ANN001,
                             s_low[q] = dropped
     for i in range(n_seen):
         mark[seen[i]] = 0
-    cells = touched[:n].copy()
-    o = np.empty((9, n), np.float32)
+    # views of the scratch's output buffers, valid until the next call: no new array per
+    # observation (a fresh process's allocator otherwise maps and unmaps their pages anew)
+    cells = touched[:n]
+    o = out[:9 * n].reshape((9, n))
     for i in range(n):
         q = cells[i]
         o[0, i], o[1, i], o[2, i], o[3, i], o[4, i] = s_h[q], s_c[q], s_k[q], s_s[q], s_low[q]
@@ -1018,6 +1022,7 @@ class Observer:
         self._scratch = np.zeros((ncell, 9), np.float32).T
         self._zero_offsets = np.zeros(ncell, np.float32)
         self._touched = np.zeros(ncell, np.int32)
+        self._out = np.zeros(9 * ncell, np.float32)  # room for the kernel's output rows
         # per map segment, reset after every call: its terms for this observation, a mark
         # (computed) and the list of the marked ones
         n_seg = len(line_map.starts)
@@ -1087,7 +1092,8 @@ class Observer:
                float(rows.s_th[i]), rows.ends[i], float(rows.margin[i]))
         return ((self._band_arrays[kind], self._geom, obs, (int(r0), int(r1), int(c0), int(c1)),
                  (off_x, off_y, float(self.config.cell_spread)),
-                 (self._scratch, self._touched, self._memo, self._marks), self._two),
+                 (self._scratch, self._touched, self._memo, self._marks, self._out),
+                 self._two),
                 float(rows.floor[i]))
 
     def model(self, segs: FuzzySegments, i: int,
@@ -1099,4 +1105,5 @@ class Observer:
         args, floor = self.kernel_args(self.prepare(segs.select(np.array([i]))), 0, window,
                                        grid)
         cells, o = _sensor_model(*args)
+        cells, o = cells.copy(), o.copy()  # (views of the scratch)
         return SensorModel(cells, o[0], o[1], o[2], o[3], o[4], floor, o[5], o[6], o[7], o[8])

@@ -144,7 +144,8 @@ def _update2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2, oc2, ok
     Returns ``(m, applied)``: the peak used for the normalisation (the dry pass's peak when
     refused)."""
     m, mark, once, prod = _dry2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2,
-                                oc2, ok2, os2, low, f, cols, r0, r1, c0, c1, kmin, smin)
+                                oc2, ok2, os2, low, f, cols, r0, r1, c0, c1, kmin, smin,
+                                np.empty((9, 0), np.float32))
     if m < gate:
         return m, False
     mm = _write2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2, oc2, ok2, os2,
@@ -208,19 +209,27 @@ def _update(h, c, k, s, b, cells, oh, oc, ok, os_, low, f, h_floor, b_floor, con
 
 @njit(cache=True)
 def _dry2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2, oc2, ok2, os2, low, f,
-          cols, r0, r1, c0, c1, kmin, smin):  # noqa: ANN001, ANN202
-    """The dry pass of :func:`_update2`, writing nothing: ``(m, mark, once, prod)``, the
-    product's peak before normalisation, the window's touched cells and whether each touched
-    cell lies in the window and is touched once (:func:`_marks`), and each observed cell's
-    product (:func:`_cell_product2`, 9 values, as float32)."""
+          cols, r0, r1, c0, c1, kmin, smin, obuf):  # noqa: ANN001, ANN202
+    """The dry pass of :func:`_update2`, writing nothing to the belief: ``(m, mark, once,
+    prod)``, the product's peak before normalisation, the window's touched cells and whether
+    each touched cell lies in the window and is touched once (:func:`_marks`), and each
+    observed cell's product (:func:`_cell_product2`, 9 values, as float32: every consumer
+    stores or rounds them to float32, the same digits).
+
+    ``obuf`` (9, n) float32: the sensor model's rows ``oh``… themselves, or (9, 0). With
+    ``once`` the products are written into it (row ``i`` of ``prod`` is its column ``i``,
+    written after that column is read), since the write pass then reads only ``prod``: no
+    new array per observation."""
     mark, once = _marks(cells, cols, r0, r1, c0, c1)
     m = 0.0
     for r in range(r0, r1):
         for q in range(r * cols + c0, r * cols + c1):
             if not mark[r - r0, q - r * cols - c0] and h[q] * f > m:
                 m = h[q] * f
-    # float32: every consumer stores or rounds the values to float32 (the same digits)
-    prod = np.empty((len(cells), 9), np.float32)
+    if once and obuf.shape[1] == len(cells):
+        prod = obuf.T
+    else:
+        prod = np.empty((len(cells), 9), np.float32)
     for i in range(len(cells)):
         q = cells[i]
         a = _cell_product2(h[q], c[q], k[q], s[q], h2[q], c2[q], k2[q], s2[q], b[q],
@@ -364,7 +373,7 @@ APPLIED, OUTLIER, OFF_TRACK = 0, 1, 2  # what became of an observation offered t
 def _gated_update(h, c, k, s, h2, c2, k2, s2, b, ox, oy, cells, oh, oc, ok, os_, oh2, oc2,
                   ok2, os2, low, f, h_floor, b_floor, conflict, gate, cols, r0, r1, c0, c1,
                   kmin, smin, two, track, x0, y0, cs, px, py, pth, radius, angle,
-                  track_level, track_gate, share):  # noqa: ANN001, ANN202
+                  track_level, track_gate, share, obuf):  # noqa: ANN001, ANN202
     """One observation through the tracking gate (docs/method.md §5.7), on the flat belief
     arrays: the product update (``_update2``, or ``_update`` for the paper's belief,
     ``two`` False) and, with ``track``, the tracked hypothesis' share of the peak
@@ -390,7 +399,7 @@ def _gated_update(h, c, k, s, h2, c2, k2, s2, b, ox, oy, cells, oh, oc, ok, os_,
     if two:  # dry pass first: the outcome is known before anything is written
         m, mark, once, prod = _dry2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_,
                                     oh2, oc2, ok2, os2, low, f, cols, r0, r1, c0, c1, kmin,
-                                    smin)
+                                    smin, obuf)
         if m < gate:
             return OUTLIER, m, before
         gated = track and before > 0.0
@@ -466,7 +475,7 @@ def _observe_gated(model_args, grid, floor, params, track):  # noqa: ANN001, ANN
         h, c, k, s, h2, c2, k2, s2, b, ox, oy, cells, o[0], o[1], o[2], o[3], o[5], o[6],
         o[7], o[8], o[4], floor, h_floor, b_floor, conflict, gate, cols, window[0],
         window[1], window[2], window[3], kmin, smin, two, tracked, x0, y0, cs, px, py, pth,
-        radius, angle, level, track_gate, share)
+        radius, angle, level, track_gate, share, o)
     rect = _cells_rect(cells, cols) if len(cells) else (0, 0, 0, 0)
     return outcome, m, now, rect
 
@@ -534,7 +543,7 @@ def gated_update(grid: PossibilityGrid, model: SensorModel, config: GridConfig,
         float(grid.origin[1]), float(grid.cell_size), px, py, pth,
         config.track_radius + extra_radius, math.radians(angle_deg),
         float(config.track_level), float(config.track_gate),
-        -1.0 if share is None else float(share))
+        -1.0 if share is None else float(share), np.empty((9, 0), np.float32))
     if outcome == APPLIED:  # an undone update wrote nothing (live, unfull as they were)
         _note_written(grid, model.cells, cols, window, True, _lifted(m, config))
     return int(outcome), (None if now < 0.0 else float(now))

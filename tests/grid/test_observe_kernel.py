@@ -42,6 +42,7 @@ class _Recorder:
 
     def __call__(self, band, geom, obs, window, mass, scratch, two):  # noqa: ANN001, ANN204
         got = self.kernel(band, geom, obs, window, mass, scratch, two)
+        got = (got[0].copy(), got[1].copy())  # (views of the observer's scratch)
         ref = sensor_model_scan(band[:13], geom, obs, window, mass,
                                 (self.scratch, self.touched), two)
         self.pairs.append((got, ref))
