@@ -144,7 +144,8 @@ def _update2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2, oc2, ok
     Returns ``(m, applied)``: the peak used for the normalisation (the dry pass's peak when
     refused)."""
     m, mark, once, prod = _dry2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2,
-                                oc2, ok2, os2, low, f, cols, r0, r1, c0, c1, kmin, smin)
+                                oc2, ok2, os2, low, f, cols, r0, r1, c0, c1, kmin, smin,
+                                np.empty((9, 0), np.float32))
     if m < gate:
         return m, False
     mm = _write2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2, oc2, ok2, os2,
@@ -208,18 +209,27 @@ def _update(h, c, k, s, b, cells, oh, oc, ok, os_, low, f, h_floor, b_floor, con
 
 @njit(cache=True)
 def _dry2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2, oc2, ok2, os2, low, f,
-          cols, r0, r1, c0, c1, kmin, smin):  # noqa: ANN001, ANN202
-    """The dry pass of :func:`_update2`, writing nothing: ``(m, mark, once, prod)``, the
-    product's peak before normalisation, the window's touched cells and whether each touched
-    cell lies in the window and is touched once (:func:`_marks`), and each observed cell's
-    product (:func:`_cell_product2`, 9 values)."""
+          cols, r0, r1, c0, c1, kmin, smin, obuf):  # noqa: ANN001, ANN202
+    """The dry pass of :func:`_update2`, writing nothing to the belief: ``(m, mark, once,
+    prod)``, the product's peak before normalisation, the window's touched cells and whether
+    each touched cell lies in the window and is touched once (:func:`_marks`), and each
+    observed cell's product (:func:`_cell_product2`, 9 values, as float32: every consumer
+    stores or rounds them to float32, the same digits).
+
+    ``obuf`` (9, n) float32: the sensor model's rows ``oh``… themselves, or (9, 0). With
+    ``once`` the products are written into it (row ``i`` of ``prod`` is its column ``i``,
+    written after that column is read), since the write pass then reads only ``prod``: no
+    new array per observation."""
     mark, once = _marks(cells, cols, r0, r1, c0, c1)
     m = 0.0
     for r in range(r0, r1):
         for q in range(r * cols + c0, r * cols + c1):
             if not mark[r - r0, q - r * cols - c0] and h[q] * f > m:
                 m = h[q] * f
-    prod = np.empty((len(cells), 9))
+    if once and obuf.shape[1] == len(cells):
+        prod = obuf.T
+    else:
+        prod = np.empty((len(cells), 9), np.float32)
     for i in range(len(cells)):
         q = cells[i]
         a = _cell_product2(h[q], c[q], k[q], s[q], h2[q], c2[q], k2[q], s2[q], b[q],
@@ -240,7 +250,6 @@ def _write2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2, oc2, ok2
     ``once``, ``prod``) let the observation in; the same values. With ``once`` each window
     cell is scaled (or takes its product) and normalised in one visit. Returns the peak
     used for the normalisation (1 when ``m`` ≤ 0)."""
-    n = h.size
     mm = m if m > 0.0 else 1.0
     add = conflict * (1.0 - mm)
     inv = 1.0 / mm
@@ -279,10 +288,36 @@ def _write2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_, oh2, oc2, ok2
                 h2[q] = min(h2[q] * inv, 1.0)
                 b[q] = max(min(max(b[q] * inv, add), 1.0), b_floor)
     if add > b_floor:
+        _lift_outside(b, add, cols, r0, r1, c0, c1)
+    return mm
+
+
+@njit(cache=True)
+def _lift_outside(b, add, cols, r0, r1, c0, c1):  # noqa: ANN001, ANN202
+    """The conflict's lift of every bias to ``add`` after :func:`_write2`, whose window
+    (rows r0..r1-1, cols c0..c1-1) it need not visit when ``add`` ≤ 1: a window cell's bias
+    was stored as float32(v) with v ≥ add, which is float32(add) or more (rounding to the
+    nearest float32 is monotone, and no float32 lies nearer add than float32(add)), so
+    the lift would store what it holds. A whole-grid window leaves nothing to visit."""
+    n = len(b)
+    if add > 1.0 or r0 >= r1 or c0 >= c1:
         for q in range(n):
             if b[q] < add:
                 b[q] = add
-    return mm
+        return
+    for q in range(r0 * cols):
+        if b[q] < add:
+            b[q] = add
+    for r in range(r0, r1):
+        for q in range(r * cols, r * cols + c0):
+            if b[q] < add:
+                b[q] = add
+        for q in range(r * cols + c1, (r + 1) * cols):
+            if b[q] < add:
+                b[q] = add
+    for q in range(r1 * cols, n):
+        if b[q] < add:
+            b[q] = add
 
 
 @njit(cache=True)
@@ -338,7 +373,7 @@ APPLIED, OUTLIER, OFF_TRACK = 0, 1, 2  # what became of an observation offered t
 def _gated_update(h, c, k, s, h2, c2, k2, s2, b, ox, oy, cells, oh, oc, ok, os_, oh2, oc2,
                   ok2, os2, low, f, h_floor, b_floor, conflict, gate, cols, r0, r1, c0, c1,
                   kmin, smin, two, track, x0, y0, cs, px, py, pth, radius, angle,
-                  track_level, track_gate, share):  # noqa: ANN001, ANN202
+                  track_level, track_gate, share, obuf):  # noqa: ANN001, ANN202
     """One observation through the tracking gate (docs/method.md §5.7), on the flat belief
     arrays: the product update (``_update2``, or ``_update`` for the paper's belief,
     ``two`` False) and, with ``track``, the tracked hypothesis' share of the peak
@@ -364,7 +399,7 @@ def _gated_update(h, c, k, s, h2, c2, k2, s2, b, ox, oy, cells, oh, oc, ok, os_,
     if two:  # dry pass first: the outcome is known before anything is written
         m, mark, once, prod = _dry2(h, c, k, s, h2, c2, k2, s2, b, cells, oh, oc, ok, os_,
                                     oh2, oc2, ok2, os2, low, f, cols, r0, r1, c0, c1, kmin,
-                                    smin)
+                                    smin, obuf)
         if m < gate:
             return OUTLIER, m, before
         gated = track and before > 0.0
@@ -440,7 +475,7 @@ def _observe_gated(model_args, grid, floor, params, track):  # noqa: ANN001, ANN
         h, c, k, s, h2, c2, k2, s2, b, ox, oy, cells, o[0], o[1], o[2], o[3], o[5], o[6],
         o[7], o[8], o[4], floor, h_floor, b_floor, conflict, gate, cols, window[0],
         window[1], window[2], window[3], kmin, smin, two, tracked, x0, y0, cs, px, py, pth,
-        radius, angle, level, track_gate, share)
+        radius, angle, level, track_gate, share, o)
     rect = _cells_rect(cells, cols) if len(cells) else (0, 0, 0, 0)
     return outcome, m, now, rect
 
@@ -508,7 +543,7 @@ def gated_update(grid: PossibilityGrid, model: SensorModel, config: GridConfig,
         float(grid.origin[1]), float(grid.cell_size), px, py, pth,
         config.track_radius + extra_radius, math.radians(angle_deg),
         float(config.track_level), float(config.track_gate),
-        -1.0 if share is None else float(share))
+        -1.0 if share is None else float(share), np.empty((9, 0), np.float32))
     if outcome == APPLIED:  # an undone update wrote nothing (live, unfull as they were)
         _note_written(grid, model.cells, cols, window, True, _lifted(m, config))
     return int(outcome), (None if now < 0.0 else float(now))
