@@ -36,8 +36,36 @@ def _note(message: warnings.WarningMessage | Warning | str, category: type, file
     click.echo(f"fuzzyseg: note: {message}", err=True)
 
 
+# glibc's mallopt parameters and the values the CLI sets (docs/formats.md "Memory")
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_MMAP_THRESHOLD = 32 << 20  # B, the largest glibc accepts on 64-bit systems
+_TRIM_THRESHOLD = 256 << 20  # B
+
+
+def _tune_allocator() -> None:
+    """Keep freed blocks of up to 32 MiB in the process instead of handing them back to the
+    system on every ``free`` (glibc only; elsewhere nothing happens). A cycle allocates and
+    frees the same grid-sized arrays again and again; with glibc's defaults each came back
+    as fresh pages from the kernel: Intel's ``localize`` took 670 k page faults and 2.0 s
+    of system CPU, 30 k and 0.2 s with this, at the same peak memory (docs/formats.md
+    "Memory")."""
+    import ctypes
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL(None)
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):  # not glibc (musl has no mallopt)
+        return
+    mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD)
+    mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the CLI, turning every error into one line and an exit status."""
+    _tune_allocator()
     import numpy as np
 
     np.seterr(all="ignore")  # the code checks its numbers; no numpy warning is shown
