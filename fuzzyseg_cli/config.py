@@ -305,6 +305,13 @@ class GridConfig:
     #   leaving one log out over Intel, Freiburg 101, Seattle, Belgioioso (all starts): 0.1
     #   against 0.3 helped Intel (from 100: max 7.06 -> 0.63 m) and Freiburg (from 0: 1.56 ->
     #   0.57 m, from 100: 1.42 -> 0.60 m), left Seattle and Belgioioso unchanged
+    track_along_ratio: float = 2.0  # -, once the blob jumps away from the prior, along the
+    #   prior's hypothesis' cells whose weighted spread along their principal axis is this
+    #   many times that across it (a corridor's plateau) the position along it is the prior's
+    #   clamped into their extent (0 = off; docs/method.md 5.7 "Along the prior's plateau"):
+    #   Intel from 100 position max 0.63 -> 0.53 m, Freiburg from 0 0.56 -> 0.53 m, the other
+    #   CARMEN starts and the simulated corridors unchanged; also along the blob (while it
+    #   agrees with the prior) took simulated corridor seed 0 from 0.20 to 0.35 m: not done
     track_gate: float = 0.5  # -, while tracking, an observation that would lower the prior's
     #   hypothesis (``track_level`` and up) below this share of its height before it, relative
     #   to the peak, is not applied (gated against the tracked pose, not only against the
@@ -416,7 +423,7 @@ RANGES: dict[str, tuple[str | float, float]] = {
         "conflict_to_bias", "peak_threshold", "box_threshold", "reliability_threshold",
         "rival_ratio", "cell_spread", "converged_max_outliers", "track_level", "track_gate",
         "recover_share", "standing_fit")},
-    "grid.nomotion_period": (0.0, math.inf),
+    "grid.nomotion_period": (0.0, math.inf), "grid.track_along_ratio": (0.0, math.inf),
     "grid.standing_span": (0.0, math.inf),
     "grid.recover_min": (1, math.inf), "grid.recover_heading_deg": (0.0, 180.0),
     "grid.height_floor": (POSITIVE, 1.0), "grid.peak_threshold": (POSITIVE, 1.0),

@@ -18,7 +18,9 @@ Never changes the belief.
   motion leads to is one of its points; and one update that lifts another place above the
   prior's hypothesis does not move the estimate there while that hypothesis stands. Such a
   cycle is not converged (two comparable hypotheses); with no prior-consistent cell left
-  the estimate jumps to the blob, not converged either (``_follow``). The loop gives no
+  the estimate jumps to the blob, not converged either (``_follow``). Along an elongated
+  set of the prior's cells (``track_along_ratio``) their position along it is the prior's
+  clamped into their extent (the observations do not say where along). The loop gives no
   prior while the observations stop fitting (lost): then the blob decides.
   Reliability and box are unchanged: they still report the plateau.
 * Rival: the highest cell farther than ``rival_distance`` from that blob.
@@ -178,7 +180,8 @@ def _toward(centre: np.ndarray, core: np.ndarray, ref: float) -> tuple[np.ndarra
 
 
 def _tracked(grid: PossibilityGrid, prior: np.ndarray, radius: float, angle: float,
-             level: float, top_share: float) -> tuple[float, float, float, float] | None:
+             level: float, top_share: float, along_ratio: float = 0.0
+             ) -> tuple[float, float, float, float] | None:
     """The prior-consistent hypothesis: ``(x, y, θ, height)`` of the cells within ``radius``
     [m] of ``prior`` one of whose heading hypotheses reaches ``level`` and has its core
     within ``angle`` [rad] of the prior's heading; None when there are none.
@@ -187,7 +190,9 @@ def _tracked(grid: PossibilityGrid, prior: np.ndarray, radius: float, angle: flo
     possible one nearest the prior's (a core holding the prior's heading gives it: the tie
     broken as along a plateau). The pose is the centre of gravity (weights: that
     hypothesis' height) of the cells reaching ``top_share`` of the highest of them, the
-    heading the circular mean of theirs, ``height`` that highest height."""
+    heading the circular mean of theirs, ``height`` that highest height; with
+    ``along_ratio`` > 0, along an elongated set of them the prior's coordinate
+    (:func:`_along_prior`)."""
     rows, cols = grid.shape
     r = int(math.ceil(radius / grid.cell_size))
     pr, pc = grid.cell_of(prior[0], prior[1])
@@ -217,7 +222,36 @@ def _tracked(grid: PossibilityGrid, prior: np.ndarray, radius: float, angle: flo
     keep = near & (w >= top_share * best)
     w, px, py, th = w[keep], px[keep], py[keep], th[keep]
     x, y = float((w * px).sum() / w.sum()), float((w * py).sum() / w.sum())
+    if along_ratio > 0:
+        x, y = _along_prior(px, py, w, x, y, prior, along_ratio)
     return x, y, float(math.atan2((w * np.sin(th)).sum(), (w * np.cos(th)).sum())), best
+
+
+def _along_prior(px: np.ndarray, py: np.ndarray, w: np.ndarray, x: float, y: float,
+                 prior: np.ndarray, ratio: float) -> tuple[float, float]:
+    """Along a plateau: cells at ``(px, py)`` [m] (weights ``w``) with centre of gravity
+    ``(x, y)``; when their weighted spread along the principal axis is at least ``ratio``
+    times the spread across it (a corridor's plateau, which the observations do not
+    constrain along), the coordinate along that axis is the prior's clamped into the cells'
+    extent along it, the one across it the centre's (docs/method.md §5.7 "Along the
+    prior's plateau"). Otherwise ``(x, y)`` unchanged."""
+    if len(px) < 2:
+        return x, y
+    dx, dy = px - x, py - y
+    sw = float(w.sum())
+    sxx, syy, sxy = float((w * dx * dx).sum()) / sw, float((w * dy * dy).sum()) / sw, \
+        float((w * dx * dy).sum()) / sw
+    half, mid = 0.5 * (sxx - syy), 0.5 * (sxx + syy)
+    root = math.hypot(half, sxy)
+    major, minor = mid + root, max(mid - root, 0.0)
+    if major <= 0 or major < ratio * ratio * minor:
+        return x, y
+    a = 0.5 * math.atan2(2 * sxy, sxx - syy)  # the principal axis
+    ux, uy = math.cos(a), math.sin(a)
+    along = dx * ux + dy * uy
+    t = min(max((prior[0] - x) * ux + (prior[1] - y) * uy, float(along.min())),
+            float(along.max()))
+    return x + t * ux, y + t * uy
 
 
 def tracked_height(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray,
@@ -364,7 +398,8 @@ def _follow(grid: PossibilityGrid, config: GridConfig, prior: np.ndarray,
     previous estimate moved by odometry, ``prior``, is known, given the blob's ``pose``."""
     x, y, theta = pose
     tracked = _tracked(grid, prior, config.track_radius, math.radians(config.track_angle_deg),
-                       config.track_level * max(hmax, 1e-12), config.peak_threshold)
+                       config.track_level * max(hmax, 1e-12), config.peak_threshold,
+                       config.track_along_ratio)
     if tracked is None:  # the belief left the tracked pose: no fix until it holds again
         return x, y, theta, False
     tx, ty, ttheta, best = tracked

@@ -219,8 +219,9 @@ def test_tracking_breaks_the_tie_of_a_corridor_plateau() -> None:
     # the same corridor plateau, 1.4 m along y: with a prior (the last estimate moved by
     # odometry) near one end, farther than track_radius from the plateau's centre, the pose
     # is the centre of the top cells near the prior; a prior whose heading the plateau does
-    # not hold, one off the plateau, or one near its centre changes nothing
-    cfg = GridConfig()
+    # not hold, one off the plateau, or one near its centre changes nothing (the rule
+    # without track_along_ratio, which the next tests add)
+    cfg = GridConfig(track_along_ratio=0.0)
     g = PossibilityGrid.ignorance(BOX, cfg)
     r0, c = _peak(g, 1.05, 1.05, 0.0)
     g.height[r0:r0 + 15, c] = 1.0
@@ -251,8 +252,8 @@ def test_tracking_takes_the_blob_position_only_when_blob_and_prior_agree() -> No
     # track_radius of the plateau's centre and its heading within track_angle_deg of the
     # blob's, the position is the blob's (no lag along the plateau) and the heading the
     # prior's hypothesis'; with the prior's heading 40° off the blob's, both are the prior's
-    # hypothesis' (the cells near the prior)
-    cfg = GridConfig()
+    # hypothesis' (the cells near the prior); without track_along_ratio
+    cfg = GridConfig(track_along_ratio=0.0)
     g = PossibilityGrid.ignorance(BOX, cfg)
     r0, c = _peak(g, 1.05, 1.05, 0.0)
     g.height[r0:r0 + 15, c] = 1.0
@@ -268,6 +269,59 @@ def test_tracking_takes_the_blob_position_only_when_blob_and_prior_agree() -> No
     near = ys[r0:r0 + 15][np.abs(ys[r0:r0 + 15] - 1.6) <= cfg.track_radius]
     assert abs(turned.pose[1] - near.mean()) < 0.05 and abs(plain.pose[1] - near.mean()) > 0.1
     assert abs(turned.pose[2]) < 1e-4
+
+
+def test_along_a_plateau_the_position_along_it_is_the_priors() -> None:
+    # the 1.4 m corridor plateau along y (x = 1.05): once the blob's centre lies farther
+    # than track_radius from the prior (near one end), with track_along_ratio the position
+    # along the prior's cells is the prior's clamped into their extent, across it their
+    # centre; a prior the blob agrees with gets the blob's position; a compact set of
+    # cells is not moved
+    cfg = GridConfig()
+    assert cfg.track_along_ratio > 0
+    g = PossibilityGrid.ignorance(BOX, cfg)
+    r0, c = _peak(g, 1.05, 1.05, 0.0)
+    g.height[r0:r0 + 15, c] = 1.0
+    g.heading[r0:r0 + 15, c] = 0.0
+    g.core[r0:r0 + 15, c] = 0.02
+    g.support[r0:r0 + 15, c] = 0.05
+    plain = estimate(g, cfg)
+    xs, ys = g.cell_centres()
+    mid = estimate(g, cfg, np.array([1.2, 1.6, 0.0]))  # the blob agrees with the prior
+    assert np.allclose(mid.pose[:2], plain.pose[:2]) and abs(plain.pose[1] - 1.6) > 0.1
+    end = estimate(g, cfg, np.array([1.05, 1.1, 0.0]))  # the prior's hypothesis
+    assert abs(end.pose[1] - 1.1) < 1e-6 and abs(end.pose[0] - 1.05) < 0.06
+    old = estimate(g, dataclasses.replace(cfg, track_along_ratio=0.0), np.array([1.05, 1.1, 0.0]))
+    assert abs(old.pose[1] - 1.1) > 0.1  # without it: the centre of the cells near the prior
+    past = estimate(g, cfg, np.array([1.05, 0.95, 0.0]))  # beyond the end: clamped
+    assert abs(past.pose[1] - ys[r0]) < 0.06
+    # reliability and convergence are not touched
+    assert (mid.reliability, mid.converged) == (plain.reliability, plain.converged)
+    # a compact 5 x 5 set of cells, the prior 0.6 m from its centre: their centre
+    h = PossibilityGrid.ignorance(BOX, cfg)
+    q0, d = _peak(h, 2.05, 2.05, 0.0)
+    h.height[q0 - 2:q0 + 3, d - 2:d + 3] = 1.0
+    h.heading[q0 - 2:q0 + 3, d - 2:d + 3] = 0.0
+    h.core[q0 - 2:q0 + 3, d - 2:d + 3] = 0.02
+    h.support[q0 - 2:q0 + 3, d - 2:d + 3] = 0.05
+    base = estimate(h, dataclasses.replace(cfg, track_along_ratio=0.0), np.array([2.45, 2.45, 0.0]))
+    assert np.allclose(estimate(h, cfg, np.array([2.45, 2.45, 0.0])).pose[:2], base.pose[:2])
+
+
+def test_along_prior_follows_a_tilted_axis() -> None:
+    # cells on a line at 30 deg: the prior's coordinate along it, the centre's across it
+    from fuzzyseg_cli.grid.estimate import _along_prior
+
+    t = np.linspace(-1.0, 1.0, 21)
+    u = np.array([math.cos(math.radians(30)), math.sin(math.radians(30))])
+    px, py = 3.0 + t * u[0] - 0.01 * u[1] * (-1) ** np.arange(21), 2.0 + t * u[1]
+    w = np.ones(21)
+    x, y = float(px.mean()), float(py.mean())
+    prior = np.array([x + 0.4 * u[0] + 0.2 * -u[1], y + 0.4 * u[1] + 0.2 * u[0], 0.0])
+    ax, ay = _along_prior(px, py, w, x, y, prior, 2.0)
+    assert abs((ax - x) * u[0] + (ay - y) * u[1] - 0.4) < 0.01  # along: the prior's
+    assert abs(-(ax - x) * u[1] + (ay - y) * u[0]) < 0.01  # across: the centre's
+    assert _along_prior(px, py, w, x, y, prior, 0.0 + 1e9) == (x, y)  # not that elongated
 
 
 def test_short_segments_are_discounted() -> None:
