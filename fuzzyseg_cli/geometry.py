@@ -43,15 +43,18 @@ _cos, _sin = np.cos, np.sin
 def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``a ⊕ b``: pose ``b`` (expressed in frame ``a``) in ``a``'s parent frame. (..., 3)."""
     if _pose3(a) and _pose3(b):
-        a0, a1, a2 = a.tolist()
-        b0, b1, b2 = b.tolist()
-        c, s = _cos(a2), _sin(a2)
-        return np.array((a0 + c * b0 - s * b1, a1 + s * b0 + c * b1, wrap(a2 + b2)))
+        return np.array(_compose3(*a.tolist(), *b.tolist()))
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
     x = a[..., 0] + c * b[..., 0] - s * b[..., 1]
     y = a[..., 1] + s * b[..., 0] + c * b[..., 1]
     return np.stack([x, y, wrap_angle(a[..., 2] + b[..., 2])], axis=-1)
+
+
+def _compose3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float
+              ) -> tuple[float, float, float]:
+    c, s = _cos(a2), _sin(a2)
+    return a0 + c * b0 - s * b1, a1 + s * b0 + c * b1, wrap(a2 + b2)
 
 
 def _inverse3(a0: float, a1: float, a2: float) -> tuple[float, float, float]:
@@ -73,11 +76,7 @@ def inverse(a: np.ndarray) -> np.ndarray:
 def relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``⊖a ⊕ b``: pose ``b`` seen from pose ``a`` (both in the same frame)."""
     if _pose3(a) and _pose3(b):
-        a0, a1, a2 = _inverse3(*a.tolist())
-        b0, b1, b2 = b.tolist()
-        a0, a1, a2 = float(a0), float(a1), float(a2)
-        c, s = _cos(a2), _sin(a2)
-        return np.array((a0 + c * b0 - s * b1, a1 + s * b0 + c * b1, wrap(a2 + b2)))
+        return np.array(_compose3(*_inverse3(*a.tolist()), *b.tolist()))
     return compose(inverse(a), b)
 
 

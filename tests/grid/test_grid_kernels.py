@@ -34,6 +34,18 @@ def _peak(grid: PossibilityGrid, x: float, y: float, theta: float, core: float =
     return r, c
 
 
+def _plateau(grid: PossibilityGrid, height: float = 1.0, theta: float = 0.0,
+             core: float = 0.02, support: float = 0.05) -> tuple[int, int]:
+    """A one-cell-wide corridor plateau, 15 cells (1.4 m) along y from (1.05, 1.05) m:
+    returns its first row and its column."""
+    r0, c = _peak(grid, 1.05, 1.05, 0.0)
+    grid.height[r0:r0 + 15, c] = height
+    grid.heading[r0:r0 + 15, c] = theta
+    grid.core[r0:r0 + 15, c] = core
+    grid.support[r0:r0 + 15, c] = support
+    return r0, c
+
+
 def _segment(rho: float, theta: float, half_len: float) -> FuzzySegments:
     n = np.array([math.cos(theta), math.sin(theta)])
     u = np.array([-n[1], n[0]])
@@ -201,13 +213,9 @@ def test_estimate_takes_a_gapped_corridor_plateau_as_one_blob() -> None:
     # estimate is the plateau's centre, not the centre of whichever piece holds the maximum
     cfg = GridConfig()
     g = PossibilityGrid.ignorance(BOX, cfg)
-    r0, c = _peak(g, 1.05, 1.05, 0.0)
-    g.height[r0:r0 + 15, c] = 0.95
+    r0, c = _plateau(g, height=0.95)
     g.height[r0 + 14, c] = 1.0  # the maximum at the far end
     g.height[r0 + 4, c] = 0.7  # the dip
-    g.heading[r0:r0 + 15, c] = 0.0
-    g.core[r0:r0 + 15, c] = 0.02
-    g.support[r0:r0 + 15, c] = 0.05
     est = estimate(g, cfg)
     xs, ys = g.cell_centres()
     centre = ys[r0:r0 + 15][np.arange(15) != 4].mean()
@@ -223,11 +231,7 @@ def test_tracking_breaks_the_tie_of_a_corridor_plateau() -> None:
     # without track_along_ratio, which the next tests add)
     cfg = GridConfig(track_along_ratio=0.0)
     g = PossibilityGrid.ignorance(BOX, cfg)
-    r0, c = _peak(g, 1.05, 1.05, 0.0)
-    g.height[r0:r0 + 15, c] = 1.0
-    g.heading[r0:r0 + 15, c] = 0.0
-    g.core[r0:r0 + 15, c] = 0.02
-    g.support[r0:r0 + 15, c] = 0.05
+    r0, c = _plateau(g)
     plain = estimate(g, cfg)
     xs, ys = g.cell_centres()
     assert abs(plain.pose[1] - ys[r0:r0 + 15].mean()) < 0.05
@@ -255,11 +259,8 @@ def test_tracking_takes_the_blob_position_only_when_blob_and_prior_agree() -> No
     # hypothesis' (the cells near the prior); without track_along_ratio
     cfg = GridConfig(track_along_ratio=0.0)
     g = PossibilityGrid.ignorance(BOX, cfg)
-    r0, c = _peak(g, 1.05, 1.05, 0.0)
-    g.height[r0:r0 + 15, c] = 1.0
-    g.heading[r0:r0 + 15, c] = math.radians(40)
-    g.core[r0:r0 + 15, c] = math.radians(40)
-    g.support[r0:r0 + 15, c] = math.radians(50)
+    r0, c = _plateau(g, theta=math.radians(40), core=math.radians(40),
+                     support=math.radians(50))
     plain = estimate(g, cfg)
     xs, ys = g.cell_centres()
     agree = estimate(g, cfg, np.array([1.05, 1.6, 0.6]))
@@ -280,11 +281,7 @@ def test_along_a_plateau_the_position_along_it_is_the_priors() -> None:
     cfg = GridConfig()
     assert cfg.track_along_ratio > 0
     g = PossibilityGrid.ignorance(BOX, cfg)
-    r0, c = _peak(g, 1.05, 1.05, 0.0)
-    g.height[r0:r0 + 15, c] = 1.0
-    g.heading[r0:r0 + 15, c] = 0.0
-    g.core[r0:r0 + 15, c] = 0.02
-    g.support[r0:r0 + 15, c] = 0.05
+    r0, c = _plateau(g)
     plain = estimate(g, cfg)
     xs, ys = g.cell_centres()
     mid = estimate(g, cfg, np.array([1.2, 1.6, 0.0]))  # the blob agrees with the prior
